@@ -1,0 +1,48 @@
+# Two commands do everything on a fresh machine: `make simulate` and `make test`.
+PYTHON ?= python3
+VENV := .venv
+PY := $(VENV)/bin/python
+RUNTIME := $(VENV)/.runtime-installed
+DEV := $(VENV)/.dev-installed
+
+.PHONY: help simulate test derive check-generated bench lint clean
+
+help:
+	@echo "make simulate   set up .venv, run the thesis scenario into results/"
+	@echo "make test       set up .venv with test tools, run lint, the regeneration check and all tests"
+	@echo "make derive     re-derive the model with SymPy and rewrite generated/"
+	@echo "make bench      benchmarks into bench/results.json and bench/BENCH.md"
+
+$(PY):
+	$(PYTHON) -m venv $(VENV)
+	$(PY) -m pip install -q --upgrade pip
+
+$(RUNTIME): pyproject.toml | $(PY)
+	$(PY) -m pip install -q -e .
+	touch $@
+
+$(DEV): pyproject.toml | $(PY)
+	$(PY) -m pip install -q -e '.[test]'
+	touch $(RUNTIME) $@
+
+simulate: $(RUNTIME)
+	$(PY) -m flatsim simulate --scenario thesis --out results
+
+derive: $(DEV)
+	$(PY) -m derive
+
+check-generated: $(DEV)
+	$(PY) -m derive --check
+
+lint: $(DEV)
+	$(PY) -m ruff check .
+
+test: $(DEV)
+	$(PY) -m ruff check .
+	$(PY) -m pytest -q
+
+bench: $(DEV)
+	$(PY) -m flatsim.bench --out bench
+
+clean:
+	rm -rf $(VENV) results build *.egg-info

@@ -1,0 +1,46 @@
+"""``python -m derive [--out DIR] [--check]``: rebuild or check ``generated/``.
+
+Without options, writes the generated files into ``generated/`` (each atomically).
+``--check`` writes nothing and exits 1 naming every file that differs from what the
+derivation produces now (a hand edit, or a derivation change not regenerated).
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+import time
+from pathlib import Path
+
+from derive.build import ROOT, compare, render, write
+
+PINNED = {"sympy": "1.14.0", "casadi": "3.8.2"}
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(prog="python -m derive", description=__doc__.splitlines()[0])
+    parser.add_argument("--out", type=Path, default=ROOT / "generated", help="output folder")
+    parser.add_argument("--check", action="store_true", help="compare instead of writing")
+    args = parser.parse_args(argv)
+    import sympy
+
+    if sympy.__version__ != PINNED["sympy"]:
+        print(
+            f"derive: warning: sympy {sympy.__version__} is not the pinned {PINNED['sympy']}; "
+            "output may differ",
+            file=sys.stderr,
+        )
+    start = time.perf_counter()
+    files = render()
+    if args.check:
+        problems = compare(files, args.out)
+        for p in problems:
+            print(f"derive: {p}", file=sys.stderr)
+        return 1 if problems else 0
+    write(files, args.out)
+    print(f"derive: wrote {len(files)} files to {args.out} in {time.perf_counter() - start:.1f} s")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

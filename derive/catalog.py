@@ -1,0 +1,174 @@
+"""The functions that ``make derive`` emits, with their inputs, outputs and sources.
+
+One entry per generated function; the NumPy module, the CasADi module and the equations
+document are all rendered from this list, so the three always describe the same maps.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import sympy as sp
+
+from derive import flatness as fl
+from derive import formation as fm
+from derive import projection as pj
+from derive.symbols import PARAMS, omega, v
+
+
+@dataclass(frozen=True)
+class Arg:
+    """A function input: a column of symbols (shape ``(n,)``) or a ``k x 2`` matrix."""
+
+    name: str
+    symbols: sp.Matrix
+    doc: str
+
+
+@dataclass(frozen=True)
+class Out:
+    """A function output: a column ``(n,)`` or a ``k x 2`` matrix of expressions."""
+
+    name: str
+    exprs: sp.Matrix
+    doc: str
+
+
+@dataclass(frozen=True)
+class Spec:
+    """One generated function."""
+
+    name: str
+    summary: str
+    refs: str
+    args: tuple[Arg, ...]
+    outs: tuple[Out, ...]
+    notes: str = ""
+
+
+def _col(*symbols: sp.Symbol) -> sp.Matrix:
+    return sp.Matrix(list(symbols))
+
+
+PARAMS_ARG = Arg("params", _col(*PARAMS), "[m, I, b, d, r] (Table 3)")
+STATE_ARG = Arg("state", pj.state, "[x, y, theta, v, omega]")
+TORQUE_ARG = Arg("torque", pj.torque, "[tau_r, tau_l] wheel torques")
+KIN_STATE_ARG = Arg("state", fl.kin_state, "[x, y, theta, v] (eq 37)")
+KIN_INPUT_ARG = Arg("inputs", fl.kin_input, "[u_bar, omega] (eq 37)")
+
+
+def specs() -> list[Spec]:
+    """Every emitted function, in the order they appear in the generated files."""
+    s5, tau5 = fl.flat_to_state()
+    ks, ki = fl.kinematic_flat_to_state()
+    return [
+        Spec(
+            "dynamics",
+            "Reduced torque model: state derivative.",
+            "eqs 20-24 (derived; eqs 23-24 as printed have sign and factor errors)",
+            (STATE_ARG, TORQUE_ARG, PARAMS_ARG),
+            (Out("state_dot", pj.reduced_dynamics(), "d/dt [x, y, theta, v, omega]"),),
+        ),
+        Spec(
+            "inverse_dynamics",
+            "Wheel torques that produce given rates of the quasi-velocities.",
+            "eq 19 solved for tau",
+            (STATE_ARG, Arg("rates", _col(*pj.v_bar_dot), "[v_dot, omega_dot]"), PARAMS_ARG),
+            (Out("torque", pj.torque_from_rates(), "[tau_r, tau_l]"),),
+        ),
+        Spec(
+            "constraint_force",
+            "Lateral constraint force lambda of the no-side-slip constraint.",
+            "eq 12 with eq 1 differentiated",
+            (STATE_ARG, TORQUE_ARG, PARAMS_ARG),
+            (Out("lambda", sp.Matrix([pj.constraint_multiplier()]), "[lambda] in newtons"),),
+        ),
+        Spec(
+            "wheel_speeds",
+            "Wheel spin rates from forward speed and yaw rate.",
+            "eq 11",
+            (Arg("v_bar", _col(v, omega), "[v, omega]"), PARAMS_ARG),
+            (Out("wheel_rates", pj.wheel_speeds(), "[theta_r_dot, theta_l_dot]"),),
+        ),
+        Spec(
+            "flat_to_state",
+            "Torque-model state and wheel torques from the flat outputs F..F'''.",
+            "eq 39 extended to the torque model (eq 19)",
+            (Arg("flat", fl.flat_rows(4), "rows F, F', F'', F'''"), PARAMS_ARG),
+            (Out("state", s5, "[x, y, theta, v, omega]"), Out("torque", tau5, "[tau_r, tau_l]")),
+            "Forward branch v = |F'| > 0; singular where F' = 0.",
+        ),
+        Spec(
+            "state_to_flat",
+            "Flat outputs F, F', F'' from the torque-model state and torques.",
+            "eq 40 (corrected) with eq 23 (derived)",
+            (STATE_ARG, TORQUE_ARG, PARAMS_ARG),
+            (Out("flat", fl.state_to_flat(), "rows F, F', F''"),),
+        ),
+        Spec(
+            "kin_dynamics",
+            "Extended kinematic model with v as a state.",
+            "eq 37",
+            (KIN_STATE_ARG, KIN_INPUT_ARG),
+            (Out("state_dot", fl.kinematic_dynamics(), "d/dt [x, y, theta, v]"),),
+        ),
+        Spec(
+            "kin_flat_to_state",
+            "Extended kinematic state and input from F, F', F''.",
+            "eq 39",
+            (Arg("flat", fl.flat_rows(3), "rows F, F', F''"),),
+            (Out("state", ks, "[x, y, theta, v]"), Out("inputs", ki, "[u_bar, omega]")),
+            "Forward branch v = |F'| > 0; singular where F' = 0.",
+        ),
+        Spec(
+            "kin_state_to_flat",
+            "Flat outputs F, F', F'' from the extended kinematic state and input.",
+            "eq 40 (corrected sign in F2'')",
+            (KIN_STATE_ARG, KIN_INPUT_ARG),
+            (Out("flat", fl.kinematic_state_to_flat(), "rows F, F', F''"),),
+        ),
+        Spec(
+            "kin_decouple",
+            "Inputs [u_bar, omega] that realise F'' = delta (regularised at v = 0).",
+            "eq 38 inverted, for eqs 51-52 and 63-64",
+            (KIN_STATE_ARG, Arg("delta", fl.delta, "[delta_1, delta_2] = desired F''"),
+             Arg("epsilon", _col(fl.eps), "[epsilon] regularisation speed, m/s")),
+            (Out("inputs", fl.decouple_inverse(), "[u_bar, omega]"),),
+        ),
+        Spec(
+            "kin_decouple_rate",
+            "Time derivative of kin_decouple's output along the closed loop.",
+            "d/dt of eq 38 inverted",
+            (KIN_STATE_ARG, Arg("delta", fl.delta, "[delta_1, delta_2]"),
+             Arg("delta_dot", fl.delta_dot, "[delta_1_dot, delta_2_dot]"),
+             Arg("epsilon", _col(fl.eps), "[epsilon] regularisation speed, m/s")),
+            (Out("input_rates", fl.decouple_inverse_rate(), "[u_bar_dot, omega_dot]"),),
+        ),
+        Spec(
+            "formation_reference",
+            "Follower reference F_ref, F_ref', F_ref'' from the leader's flat jet and heading jet.",
+            "eqs 28-30 with the leader heading theta_j (see ERRATA)",
+            (Arg("leader_flat", sp.Matrix([list(fm.L[k]) for k in range(3)]), "leader rows F, F', F''"),
+             Arg("leader_heading", fm.theta_j, "[theta_j, theta_j_dot, theta_j_ddot]"),
+             Arg("l_phi", _col(fm.l_ref, fm.phi_ref), "[l, phi] separation and bearing")),
+            (Out("flat", fm.reference_from_heading(), "follower reference rows F, F', F''"),),
+        ),
+        Spec(
+            "formation_reference_flat",
+            "Follower reference F_ref..F_ref''' from the leader's flat jet L..L'''' alone.",
+            "eqs 60-61 in flat output space",
+            (Arg("leader_flat", sp.Matrix([list(fm.L[k]) for k in range(5)]), "leader rows F..F''''"),
+             Arg("l_phi", _col(fm.l_ref, fm.phi_ref), "[l, phi] separation and bearing")),
+            (Out("flat", fm.reference_from_flat(), "follower reference rows F..F'''"),),
+            "Row k depends on leader rows 0..k+1 only; singular where the leader is at rest.",
+        ),
+        Spec(
+            "formation_measure",
+            "Separation distance and bearing of a follower to its leader.",
+            "eq 27 (convention that inverts eq 28; see ERRATA)",
+            (Arg("leader_pose", _col(fm.x_j, fm.y_j, fm.theta_j[0]), "[x_j, y_j, theta_j]"),
+             Arg("follower_position", _col(fm.x_i, fm.y_i), "[x_i, y_i]")),
+            (Out("l_phi", fm.measure(), "[l, phi], phi in (-pi, pi]"),),
+        ),
+    ]
+

@@ -1,0 +1,148 @@
+"""The robot model, through the generated code only.
+
+Thin wrappers over ``generated/numpy_model.py`` (emitted by ``make derive``) that accept
+:class:`~flatsim.params.RobotParams` or raw parameter arrays, validate shapes, and
+broadcast over leading batch axes. No SymPy at import or run time.
+"""
+
+from __future__ import annotations
+
+from functools import cache
+
+import numpy as np
+
+from flatsim._generated import numpy_model as _gen
+from flatsim.params import RobotParams
+
+ParamsLike = RobotParams | np.ndarray
+
+
+def params_array(p: ParamsLike | None) -> np.ndarray:
+    """``[m, I, b, d, r]`` from RobotParams (default Table 3) or an array ``(..., 5)``."""
+    if p is None:
+        return RobotParams().as_array()
+    if isinstance(p, RobotParams):
+        return p.as_array()
+    arr = np.asarray(p, dtype=float)
+    if arr.shape[-1:] != (5,):
+        raise ValueError(f"params: expected shape (..., 5) [m, I, b, d, r], got {arr.shape}")
+    return arr
+
+
+def _last(name: str, a, n: int) -> np.ndarray:
+    arr = np.asarray(a, dtype=float)
+    if arr.ndim < 1 or arr.shape[-1] != n:
+        raise ValueError(f"{name}: expected shape (..., {n}), got {arr.shape}")
+    return arr
+
+
+def _jet(name: str, a, rows: int) -> np.ndarray:
+    arr = np.asarray(a, dtype=float)
+    if arr.ndim < 2 or arr.shape[-1] != 2 or arr.shape[-2] < rows:
+        raise ValueError(f"{name}: expected shape (..., {rows}, 2) (rows F, F', ...), got {arr.shape}")
+    return arr[..., :rows, :]
+
+
+def dynamics(state, torque, p: ParamsLike | None = None) -> np.ndarray:
+    """State derivative of the reduced torque model, ``(...,5), (...,2) -> (...,5)``.
+
+    State ``[x, y, theta, v, omega]``, torque ``[tau_r, tau_l]`` (derived eqs 20-24).
+    """
+    return _gen.dynamics(_last("state", state, 5), _last("torque", torque, 2), params_array(p))
+
+
+def inverse_dynamics(state, rates, p: ParamsLike | None = None) -> np.ndarray:
+    """Torques ``(..., 2)`` that give rates ``[v_dot, omega_dot]`` at ``state`` (eq 19)."""
+    return _gen.inverse_dynamics(_last("state", state, 5), _last("rates", rates, 2), params_array(p))
+
+
+def constraint_force(state, torque, p: ParamsLike | None = None) -> np.ndarray:
+    """Lateral no-side-slip constraint force ``lambda`` in newtons, shape ``(...)``."""
+    out = _gen.constraint_force(_last("state", state, 5), _last("torque", torque, 2), params_array(p))
+    return out[..., 0]
+
+
+def wheel_speeds(v, omega, p: ParamsLike | None = None) -> np.ndarray:
+    """Wheel spin rates ``[theta_r_dot, theta_l_dot]`` (eq 11), shape ``(..., 2)``."""
+    v_bar = np.stack(np.broadcast_arrays(np.asarray(v, float), np.asarray(omega, float)), axis=-1)
+    return _gen.wheel_speeds(v_bar, params_array(p))
+
+
+def flat_to_state(flat, p: ParamsLike | None = None) -> tuple[np.ndarray, np.ndarray]:
+    """State ``(..., 5)`` and torques ``(..., 2)`` from flat rows ``F, F', F'', F'''``.
+
+    ``flat`` has shape ``(..., 4, 2)`` (extra rows are ignored). Forward branch
+    ``v = |F'|``; undefined where ``F' = 0`` (see :class:`flatsim.planning.FlatTrajectory`
+    for the limits at rest).
+    """
+    return _gen.flat_to_state(_jet("flat", flat, 4), params_array(p))
+
+
+def state_to_flat(state, torque, p: ParamsLike | None = None) -> np.ndarray:
+    """Flat rows ``F, F', F''`` ``(..., 3, 2)`` from state and torques."""
+    return _gen.state_to_flat(_last("state", state, 5), _last("torque", torque, 2), params_array(p))
+
+
+def kin_dynamics(state, inputs) -> np.ndarray:
+    """Extended kinematic model (eq 37): ``[x, y, theta, v]``, ``[u_bar, omega]`` -> rate."""
+    return _gen.kin_dynamics(_last("state", state, 4), _last("inputs", inputs, 2))
+
+
+def kin_flat_to_state(flat) -> tuple[np.ndarray, np.ndarray]:
+    """Extended kinematic state ``(..., 4)`` and inputs ``(..., 2)`` from ``F, F', F''`` (eq 39)."""
+    return _gen.kin_flat_to_state(_jet("flat", flat, 3))
+
+
+def kin_state_to_flat(state, inputs) -> np.ndarray:
+    """``F, F', F''`` ``(..., 3, 2)`` from the extended kinematic state and inputs (eq 40)."""
+    return _gen.kin_state_to_flat(_last("state", state, 4), _last("inputs", inputs, 2))
+
+
+def kin_decouple(state, delta, epsilon: float) -> np.ndarray:
+    """Inputs ``[u_bar, omega]`` realising ``F'' = delta``, ``1/v`` regularised by ``epsilon``."""
+    return _gen.kin_decouple(_last("state", state, 4), _last("delta", delta, 2), np.atleast_1d(epsilon))
+
+
+def kin_decouple_rate(state, delta, delta_dot, epsilon: float) -> np.ndarray:
+    """Rates ``[u_bar_dot, omega_dot]`` of :func:`kin_decouple` along the closed loop."""
+    return _gen.kin_decouple_rate(
+        _last("state", state, 4), _last("delta", delta, 2), _last("delta_dot", delta_dot, 2),
+        np.atleast_1d(epsilon),
+    )
+
+
+def formation_reference(leader_flat, leader_heading, l_phi) -> np.ndarray:
+    """Follower reference rows ``F, F', F''`` from the leader's ``F, F', F''`` and heading
+    jet ``[theta_j, theta_j', theta_j'']`` (eqs 28-30 with the leader heading)."""
+    return _gen.formation_reference(
+        _jet("leader_flat", leader_flat, 3), _last("leader_heading", leader_heading, 3),
+        _last("l_phi", l_phi, 2),
+    )
+
+
+def formation_reference_flat(leader_flat, l_phi) -> np.ndarray:
+    """Follower reference rows ``F..F'''`` from the leader's flat rows ``F..F''''``."""
+    return _gen.formation_reference_flat(_jet("leader_flat", leader_flat, 5), _last("l_phi", l_phi, 2))
+
+
+def formation_measure(leader_pose, follower_position) -> np.ndarray:
+    """``[l, phi]`` of a follower at ``[x_i, y_i]`` to a leader at ``[x_j, y_j, theta_j]``."""
+    return _gen.formation_measure(
+        _last("leader_pose", leader_pose, 3), _last("follower_position", follower_position, 2)
+    )
+
+
+@cache
+def _casadi_functions() -> dict:
+    from flatsim._generated import casadi_model
+
+    return casadi_model.functions()
+
+
+def casadi_functions() -> dict:
+    """``{name: casadi.Function}`` for every generated map (same names as above).
+
+    Each takes one robot's inputs as column vectors (jets as ``k x 2`` matrices) and the
+    parameters ``[m, I, b, d, r]`` as the last input where the NumPy twin has them.
+    """
+    return dict(_casadi_functions())
