@@ -38,6 +38,10 @@ delta = sp.Matrix(sp.symbols("delta_1 delta_2", real=True))
 delta_dot = sp.Matrix(sp.symbols("delta_1_dot delta_2_dot", real=True))
 #: regularisation speed of the decoupling inverse
 eps = sp.Symbol("epsilon", positive=True)
+#: dynamic extension of the torque model: a = v_dot as a state, its rate as a new input
+a, a_dot = sp.symbols("a a_dot", real=True)
+#: desired flat jerk F''' (new input of the torque-level linearisation)
+mu = sp.Matrix(sp.symbols("mu_1 mu_2", real=True))
 
 FLAT_JET = flat_jet_derivatives(F)
 
@@ -69,6 +73,35 @@ def decoupling_matrix() -> sp.Matrix:
     """``J`` with ``F'' = J [u_bar, omega]`` (eq 38), singular exactly when ``v = 0``."""
     F_ddot = d_dt(flat_velocity(), _kin_jet())
     return F_ddot.jacobian(kin_input).applyfunc(sp.simplify)
+
+
+def _regularise_inverse_speed(expr: sp.Expr) -> sp.Expr:
+    """Replace every ``v^-n`` by ``(v / (v^2 + epsilon^2))^n`` (bounded at rest)."""
+
+    def is_inverse_speed(e: sp.Expr) -> bool:
+        return e.is_Pow and e.base == v and e.exp.is_negative
+
+    return expr.replace(is_inverse_speed, lambda p: (v / (v**2 + eps**2)) ** (-p.exp))
+
+
+@cache
+def torque_decouple() -> sp.Matrix:
+    """Third-order linearisation of the torque model with the dynamic extension ``a = v_dot``.
+
+    Not in the dissertation (which designs on the kinematic model). With state
+    ``[x, y, theta, v, omega]`` and ``a``: ``F'' = J [a, omega]`` and
+    ``F''' = J [a_dot, omega_dot] + (terms in a, omega)``; solving ``F''' = mu`` gives
+    ``[a_dot, omega_dot]`` (``1/v`` regularised as in :func:`decouple_inverse`). The torques
+    then follow from eq 19 with ``v_dot = a``.
+    """
+    jet = {**_kin_jet(), v: a, a: a_dot, omega: omega_dot}
+    F_ddot = decoupling_matrix() * sp.Matrix([a, omega])
+    F_dddot = d_dt(F_ddot, jet)
+    unknowns = sp.Matrix([a_dot, omega_dot])
+    Jm = F_dddot.jacobian(unknowns)
+    rest = (F_dddot - Jm * unknowns).applyfunc(sp.expand)
+    sol = Jm.inv().applyfunc(sp.simplify) * (mu - rest)
+    return sol.applyfunc(lambda e: sp.simplify(_regularise_inverse_speed(sp.expand(e))))
 
 
 def _heading_speed_from_flat() -> dict:
@@ -109,14 +142,7 @@ def decouple_inverse() -> sp.Matrix:
     at rest still accelerates along its heading.
     """
     J_inv = decoupling_matrix().inv().applyfunc(sp.simplify)
-
-    def is_inverse_speed(e: sp.Expr) -> bool:
-        return e.is_Pow and e.base == v and e.exp.is_negative
-
-    regularised = J_inv.applyfunc(
-        lambda e: e.replace(is_inverse_speed, lambda p: (v / (v**2 + eps**2)) ** (-p.exp))
-    )
-    return (regularised * delta).applyfunc(sp.simplify)
+    return (J_inv.applyfunc(_regularise_inverse_speed) * delta).applyfunc(sp.simplify)
 
 
 @cache

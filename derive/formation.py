@@ -26,8 +26,8 @@ from derive.symbols import d_dt, flat_jet_derivatives, flat_symbols, l_ref, phi_
 #: leader flat-output jet L, L', ... (the leader's F)
 L = flat_symbols("L")
 L_JET = flat_jet_derivatives(L)
-#: leader heading and its first two derivatives
-theta_j = sp.Matrix(sp.symbols("theta_j theta_j_dot theta_j_ddot", real=True))
+#: leader heading and its first three derivatives
+theta_j = sp.Matrix(sp.symbols("theta_j theta_j_dot theta_j_ddot theta_j_dddot", real=True))
 #: follower position for the measurement
 x_i, y_i = sp.symbols("x_i y_i", real=True)
 x_j, y_j = sp.symbols("x_j y_j", real=True)
@@ -35,17 +35,18 @@ x_j, y_j = sp.symbols("x_j y_j", real=True)
 
 @cache
 def reference_from_heading() -> sp.Matrix:
-    """Follower reference ``F_ref, F_ref', F_ref''`` (3 x 2) from the leader's ``L, L', L''``
-    and heading jet ``theta_j, theta_j', theta_j''`` (eqs 28-30, with ``theta_j``).
+    """Follower reference ``F_ref .. F_ref'''`` (4 x 2) from the leader's ``L .. L'''`` and
+    heading jet ``theta_j .. theta_j'''`` (eqs 28-30 with ``theta_j``, one derivative further).
 
-    Valid at rest: it never divides by the leader's speed.
+    Row ``k`` depends on inputs of order ``<= k`` only. Valid at rest: it never divides by
+    the leader's speed.
     """
-    jet = {**{L[k][i]: L[k + 1][i] for k in range(2) for i in range(2)}}
-    jet.update({theta_j[0]: theta_j[1], theta_j[1]: theta_j[2]})
+    jet = {L[k][i]: L[k + 1][i] for k in range(3) for i in range(2)}
+    jet.update({theta_j[0]: theta_j[1], theta_j[1]: theta_j[2], theta_j[2]: theta_j[3]})
     a = phi_ref + theta_j[0]
     p = sp.Matrix([L[0][0] - l_ref * sp.cos(a), L[0][1] - l_ref * sp.sin(a)])
     rows = [p]
-    for _ in range(2):
+    for _ in range(3):
         rows.append(d_dt(rows[-1], jet, constants=(l_ref, phi_ref)))
     return sp.Matrix.vstack(*[row.T for row in rows]).applyfunc(sp.expand)
 

@@ -112,12 +112,33 @@ def kin_decouple_rate(state, delta, delta_dot, epsilon: float) -> np.ndarray:
 
 
 def formation_reference(leader_flat, leader_heading, l_phi) -> np.ndarray:
-    """Follower reference rows ``F, F', F''`` from the leader's ``F, F', F''`` and heading
-    jet ``[theta_j, theta_j', theta_j'']`` (eqs 28-30 with the leader heading)."""
-    return _gen.formation_reference(
-        _jet("leader_flat", leader_flat, 3), _last("leader_heading", leader_heading, 3),
-        _last("l_phi", l_phi, 2),
-    )
+    """Follower reference rows from the leader's flat rows and heading jet (eqs 28-30).
+
+    ``leader_flat`` ``(..., k, 2)`` rows ``F..F^(k-1)`` and ``leader_heading`` ``(..., k)``
+    ``[theta_j, theta_j', ...]`` with ``k`` = 3 or 4; returns ``(..., k, 2)`` rows of the
+    follower reference (row ``n`` depends on inputs of order ``<= n`` only). Never divides
+    by the leader's speed, so it is valid when the leader is at rest.
+    """
+    flat = np.asarray(leader_flat, dtype=float)
+    heading = np.asarray(leader_heading, dtype=float)
+    k = flat.shape[-2] if flat.ndim >= 2 else 0
+    if k not in (3, 4) or flat.shape[-1] != 2:
+        raise ValueError(f"leader_flat: expected shape (..., 3 or 4, 2), got {flat.shape}")
+    if heading.shape[-1:] != (k,):
+        raise ValueError(f"leader_heading: expected shape (..., {k}) to match leader_flat, got {heading.shape}")
+    if k == 3:
+        flat = np.concatenate([flat, np.zeros(flat.shape[:-2] + (1, 2))], axis=-2)
+        heading = np.concatenate([heading, np.zeros(heading.shape[:-1] + (1,))], axis=-1)
+    return _gen.formation_reference(flat, heading, _last("l_phi", l_phi, 2))[..., :k, :]
+
+
+def torque_decouple(state, a, mu, epsilon: float) -> np.ndarray:
+    """``[a_dot, omega_dot]`` realising ``F''' = mu`` on the torque model with ``a = v_dot``.
+
+    ``a`` has shape ``(...)``; torques then follow from ``inverse_dynamics(state, [a, omega_dot])``.
+    """
+    a = np.asarray(a, dtype=float)[..., None]
+    return _gen.torque_decouple(_last("state", state, 5), a, _last("mu", mu, 2), np.atleast_1d(epsilon))
 
 
 def formation_reference_flat(leader_flat, l_phi) -> np.ndarray:

@@ -336,10 +336,37 @@ def _kin_decouple_rate():
     )
 
 
+def _torque_decouple():
+    """Build the CasADi Function ``torque_decouple``: Rates [a_dot, omega_dot] realising F''' = mu on the torque model extended with a = v_dot."""
+    state = ca.SX.sym("state", 5)
+    a = ca.SX.sym("a", 1)
+    mu = ca.SX.sym("mu", 2)
+    epsilon = ca.SX.sym("epsilon", 1)
+    theta = state[2]
+    v = state[3]
+    omega = state[4]
+    a = a[0]
+    mu_1 = mu[0]
+    mu_2 = mu[1]
+    epsilon = epsilon[0]
+    c0 = ca.cos(theta)
+    c1 = ca.sin(theta)
+    return ca.Function(
+        "torque_decouple",
+        [state, a, mu, epsilon],
+        [ca.vertcat(
+            c0*mu_1 + c1*mu_2 + omega**2*v,
+            v*(-2*a*omega + c0*mu_2 - c1*mu_1)/(epsilon**2 + v**2),
+        )],
+        ["state", "a", "mu", "epsilon"],
+        ["rates"],
+    )
+
+
 def _formation_reference():
-    """Build the CasADi Function ``formation_reference``: Follower reference F_ref, F_ref', F_ref'' from the leader's flat jet and heading jet."""
-    leader_flat = ca.SX.sym("leader_flat", 3, 2)
-    leader_heading = ca.SX.sym("leader_heading", 3)
+    """Build the CasADi Function ``formation_reference``: Follower reference F_ref..F_ref''' from the leader's flat jet and heading jet."""
+    leader_flat = ca.SX.sym("leader_flat", 4, 2)
+    leader_heading = ca.SX.sym("leader_heading", 4)
     l_phi = ca.SX.sym("l_phi", 2)
     L1 = leader_flat[0, 0]
     L2 = leader_flat[0, 1]
@@ -347,22 +374,30 @@ def _formation_reference():
     L2_d1 = leader_flat[1, 1]
     L1_d2 = leader_flat[2, 0]
     L2_d2 = leader_flat[2, 1]
+    L1_d3 = leader_flat[3, 0]
+    L2_d3 = leader_flat[3, 1]
     theta_j = leader_heading[0]
     theta_j_dot = leader_heading[1]
     theta_j_ddot = leader_heading[2]
+    theta_j_dddot = leader_heading[3]
     l = l_phi[0]
     phi = l_phi[1]
     c0 = phi + theta_j
     c1 = l*ca.cos(c0)
     c2 = l*ca.sin(c0)
-    c3 = theta_j_dot**2
+    c3 = c2*theta_j_dot
+    c4 = c1*theta_j_dot
+    c5 = theta_j_dot**2
+    c6 = 3*theta_j_ddot
+    c7 = theta_j_dot**3
     return ca.Function(
         "formation_reference",
         [leader_flat, leader_heading, l_phi],
         [ca.vertcat(
             ca.horzcat(L1 - c1, L2 - c2),
-            ca.horzcat(L1_d1 + c2*theta_j_dot, L2_d1 - c1*theta_j_dot),
-            ca.horzcat(L1_d2 + c1*c3 + c2*theta_j_ddot, L2_d2 - c1*theta_j_ddot + c2*c3),
+            ca.horzcat(L1_d1 + c3, L2_d1 - c4),
+            ca.horzcat(L1_d2 + c1*c5 + c2*theta_j_ddot, L2_d2 - c1*theta_j_ddot + c2*c5),
+            ca.horzcat(L1_d3 - c2*c7 + c2*theta_j_dddot + c4*c6, L2_d3 + c1*c7 - c1*theta_j_dddot + c3*c6),
         )],
         ["leader_flat", "leader_heading", "l_phi"],
         ["flat"],
@@ -513,6 +548,7 @@ _BUILDERS = {
     "kin_state_to_flat": _kin_state_to_flat,
     "kin_decouple": _kin_decouple,
     "kin_decouple_rate": _kin_decouple_rate,
+    "torque_decouple": _torque_decouple,
     "formation_reference": _formation_reference,
     "formation_reference_flat": _formation_reference_flat,
     "formation_measure": _formation_measure,

@@ -21,7 +21,7 @@ def _rows(rows):
     return flat.reshape(flat.shape[:-1] + (len(rows), len(rows[0])))
 
 
-__all__ = ["dynamics", "inverse_dynamics", "constraint_force", "wheel_speeds", "flat_to_state", "state_to_flat", "kin_dynamics", "kin_flat_to_state", "kin_state_to_flat", "kin_decouple", "kin_decouple_rate", "formation_reference", "formation_reference_flat", "formation_measure"]
+__all__ = ["dynamics", "inverse_dynamics", "constraint_force", "wheel_speeds", "flat_to_state", "state_to_flat", "kin_dynamics", "kin_flat_to_state", "kin_state_to_flat", "kin_decouple", "kin_decouple_rate", "torque_decouple", "formation_reference", "formation_reference_flat", "formation_measure"]
 
 
 def dynamics(state, torque, params):
@@ -469,24 +469,68 @@ def kin_decouple_rate(state, delta, delta_dot, epsilon):
     ])
 
 
-def formation_reference(leader_flat, leader_heading, l_phi):
-    """Follower reference F_ref, F_ref', F_ref'' from the leader's flat jet and heading jet.
+def torque_decouple(state, a, mu, epsilon):
+    """Rates [a_dot, omega_dot] realising F''' = mu on the torque model extended with a = v_dot.
 
-    Dissertation eqs 28-30 with the leader heading theta_j (see ERRATA).
+    Dissertation beyond the dissertation: third-order linearisation of eqs 22-24.
+
+    Torques then follow from inverse_dynamics(state, [a, omega_dot]).
 
     Parameters
     ----------
-    leader_flat : array_like, shape (..., 3, 2)
-        leader rows F, F', F''
-    leader_heading : array_like, shape (..., 3)
-        [theta_j, theta_j_dot, theta_j_ddot]
+    state : array_like, shape (..., 5)
+        [x, y, theta, v, omega]
+    a : array_like, shape (..., 1)
+        [a] = v_dot, the extension state
+    mu : array_like, shape (..., 2)
+        [mu_1, mu_2] = desired F'''
+    epsilon : array_like, shape (..., 1)
+        [epsilon] regularisation speed, m/s
+
+    Returns
+    -------
+    rates : ndarray, shape (..., 2)
+        [a_dot, omega_dot]
+    """
+    state = np.asarray(state, dtype=float)
+    theta = state[..., 2]
+    v = state[..., 3]
+    omega = state[..., 4]
+    a = np.asarray(a, dtype=float)
+    a = a[..., 0]
+    mu = np.asarray(mu, dtype=float)
+    mu_1 = mu[..., 0]
+    mu_2 = mu[..., 1]
+    epsilon = np.asarray(epsilon, dtype=float)
+    epsilon = epsilon[..., 0]
+    c0 = np.cos(theta)
+    c1 = np.sin(theta)
+    return _vec([
+        c0*mu_1 + c1*mu_2 + omega**2*v,
+        v*(-2*a*omega + c0*mu_2 - c1*mu_1)/(epsilon**2 + v**2),
+    ])
+
+
+def formation_reference(leader_flat, leader_heading, l_phi):
+    """Follower reference F_ref..F_ref''' from the leader's flat jet and heading jet.
+
+    Dissertation eqs 28-30 with the leader heading theta_j (see ERRATA).
+
+    Row k depends on inputs of order <= k only; never divides by the leader's speed.
+
+    Parameters
+    ----------
+    leader_flat : array_like, shape (..., 4, 2)
+        leader rows F..F'''
+    leader_heading : array_like, shape (..., 4)
+        [theta_j, theta_j_dot, theta_j_ddot, theta_j_dddot]
     l_phi : array_like, shape (..., 2)
         [l, phi] separation and bearing
 
     Returns
     -------
-    flat : ndarray, shape (..., 3, 2)
-        follower reference rows F, F', F''
+    flat : ndarray, shape (..., 4, 2)
+        follower reference rows F..F'''
     """
     leader_flat = np.asarray(leader_flat, dtype=float)
     L1 = leader_flat[..., 0, 0]
@@ -495,21 +539,29 @@ def formation_reference(leader_flat, leader_heading, l_phi):
     L2_d1 = leader_flat[..., 1, 1]
     L1_d2 = leader_flat[..., 2, 0]
     L2_d2 = leader_flat[..., 2, 1]
+    L1_d3 = leader_flat[..., 3, 0]
+    L2_d3 = leader_flat[..., 3, 1]
     leader_heading = np.asarray(leader_heading, dtype=float)
     theta_j = leader_heading[..., 0]
     theta_j_dot = leader_heading[..., 1]
     theta_j_ddot = leader_heading[..., 2]
+    theta_j_dddot = leader_heading[..., 3]
     l_phi = np.asarray(l_phi, dtype=float)
     l = l_phi[..., 0]
     phi = l_phi[..., 1]
     c0 = phi + theta_j
     c1 = l*np.cos(c0)
     c2 = l*np.sin(c0)
-    c3 = theta_j_dot**2
+    c3 = c2*theta_j_dot
+    c4 = c1*theta_j_dot
+    c5 = theta_j_dot**2
+    c6 = 3*theta_j_ddot
+    c7 = theta_j_dot**3
     return _rows([
         [L1 - c1, L2 - c2],
-        [L1_d1 + c2*theta_j_dot, L2_d1 - c1*theta_j_dot],
-        [L1_d2 + c1*c3 + c2*theta_j_ddot, L2_d2 - c1*theta_j_ddot + c2*c3],
+        [L1_d1 + c3, L2_d1 - c4],
+        [L1_d2 + c1*c5 + c2*theta_j_ddot, L2_d2 - c1*theta_j_ddot + c2*c5],
+        [L1_d3 - c2*c7 + c2*theta_j_dddot + c4*c6, L2_d3 + c1*c7 - c1*theta_j_dddot + c3*c6],
     ])
 
 
