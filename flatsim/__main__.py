@@ -1,0 +1,97 @@
+"""Command line: ``python -m flatsim simulate --scenario thesis --out results``.
+
+Subcommands
+-----------
+simulate   run a scenario, write metrics.json, timeseries.npz, figures and REPORT.md
+scenarios  list the shipped scenarios
+check      compare the generated NumPy and CasADi maps on random inputs
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+
+
+def _simulate(args) -> int:
+    from flatsim import plots, report, scenarios, simulate
+    from flatsim.io import write_atomic, write_json, write_text
+
+    sc = scenarios.load(args.scenario)  # validate before anything is written
+    start = time.perf_counter()
+    result = simulate.run(sc, backend=args.backend)
+    elapsed = time.perf_counter() - start
+    out = Path(args.out)
+    figures = [] if args.no_figures else plots.all_figures(result, out)
+    write_json(out / "metrics.json", result.metrics)
+    arrays = {"time": result.time}
+    for variant in sc.controllers:
+        for robot, st in result.states[variant].items():
+            arrays[f"{variant}/{robot}/state"] = st
+            arrays[f"{variant}/{robot}/reference"] = result.references[variant][robot]
+            arrays[f"{variant}/{robot}/inputs"] = result.inputs[variant][robot]
+    write_atomic(out / "timeseries.npz", lambda p: np.savez_compressed(p, **arrays))
+    notes = [f"Simulated in {elapsed:.2f} s ({args.backend} backend)."]
+    write_text(out / "REPORT.md", report.render(result, figures, notes))
+    flat = result.metrics["controllers"].get(result.primary, {})
+    for robot, m in flat.items():
+        print(f"{sc.name} {result.primary} {robot}: max position error {m['position_error']['max']:.4g} m")
+    print(f"wrote {out}/metrics.json, REPORT.md, timeseries.npz and {len(figures)} figures in "
+          f"{time.perf_counter() - start:.1f} s")
+    return 0
+
+
+def _scenarios(args) -> int:
+    from flatsim import scenarios
+
+    print("\n".join(scenarios.available()))
+    return 0
+
+
+def _check(args) -> int:
+    from flatsim.checks import numpy_vs_casadi
+
+    worst = numpy_vs_casadi(samples=args.samples, seed=args.seed)
+    for name, err in worst.items():
+        print(f"{name}: max relative difference {err:.2e}")
+    bad = [n for n, e in worst.items() if not e <= 1e-12]
+    if bad:
+        print(f"check: {', '.join(bad)} disagree beyond 1e-12", file=sys.stderr)
+        return 1
+    return 0
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(prog="python -m flatsim", description="flatness-based team simulation")
+    sub = parser.add_subparsers(dest="command", required=True)
+    p = sub.add_parser("simulate", help="run a scenario")
+    p.add_argument("--scenario", default="thesis", help="shipped scenario name or path to a TOML file")
+    p.add_argument("--out", default="results", help="output folder")
+    p.add_argument("--backend", choices=("casadi", "numpy"), default="casadi")
+    p.add_argument("--no-figures", action="store_true", help="skip the PNG figures")
+    p.set_defaults(func=_simulate)
+    p = sub.add_parser("scenarios", help="list shipped scenarios")
+    p.set_defaults(func=_scenarios)
+    p = sub.add_parser("check", help="generated NumPy against generated CasADi on random inputs")
+    p.add_argument("--samples", type=int, default=50)
+    p.add_argument("--seed", type=int, default=0)
+    p.set_defaults(func=_check)
+    args = parser.parse_args(argv)
+    from flatsim.scenarios import ScenarioError
+
+    try:
+        return args.func(args)
+    except ScenarioError as exc:
+        print(f"error: {exc}", file=sys.stderr)
+        return 2
+    except ValueError as exc:
+        print(f"error: {exc}", file=sys.stderr)
+        return 2
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,252 @@
+"""Scenarios: TOML files validated into a :class:`Scenario`.
+
+``load("thesis")`` loads a scenario shipped with the package; ``load("path/to.toml")``
+a user's file. Every problem raises :class:`ScenarioError` with one line naming the
+field, e.g. ``scenario.followers[0].phi: expected a number, got 'x'``.
+"""
+
+from __future__ import annotations
+
+import math
+import tomllib
+from dataclasses import dataclass, field
+from importlib import resources
+from pathlib import Path
+from typing import Any
+
+from flatsim.params import RobotParams
+
+CONTROLLERS = ("open_loop", "pid_as_printed", "pid", "flatness")
+LEADER_CONTROLLERS = ("flatness", "open_loop")
+PLANNERS = ("quintic",)
+FLATNESS_GAINS = ("rho0_x", "rho1_x", "rho0_y", "rho1_y")
+PID_GAINS = ("kp_x", "ki_x", "kd_x", "kp_y", "ki_y", "kd_y")
+
+
+class ScenarioError(ValueError):
+    """A scenario file or mapping is malformed; the message names the field."""
+
+
+@dataclass(frozen=True)
+class Follower:
+    """One follower: formation geometry ``(l, phi)`` (eq 27), start pose, gains."""
+
+    name: str
+    l: float  # noqa: E741 (the dissertation's symbol)
+    phi: float
+    start: tuple[float, float, float]
+    parent: str = "leader"
+    flatness: dict[str, float] = field(default_factory=dict)
+    pid: dict[str, float] = field(default_factory=dict)
+
+
+@dataclass(frozen=True)
+class Leader:
+    """The leader: Table 4 boundary poses, planner, controller and gains.
+
+    ``start`` is the robot's initial pose; the plan starts at ``plan_start`` (``x, y``),
+    which defaults to the start position (set it to study an initial tracking error).
+    """
+
+    start: tuple[float, float, float]
+    goal: tuple[float, float, float]
+    planner: str = "quintic"
+    controller: str = "flatness"
+    flatness: dict[str, float] = field(default_factory=dict)
+    plan_start: tuple[float, float] | None = None
+
+
+@dataclass(frozen=True)
+class Scenario:
+    """A validated scenario."""
+
+    name: str
+    duration: float
+    dt: float
+    controllers: tuple[str, ...]
+    params: RobotParams
+    leader: Leader
+    followers: tuple[Follower, ...]
+    epsilon: float = 0.01
+    pid_filter: float = 100.0
+    source: str = ""
+
+
+def available() -> list[str]:
+    """Names of the scenarios shipped with the package."""
+    return sorted(p.name[:-5] for p in resources.files(__name__).iterdir() if p.name.endswith(".toml"))
+
+
+def load(name_or_path: str | Path) -> Scenario:
+    """Load a shipped scenario by name, or a TOML file by path.
+
+    Raises
+    ------
+    ScenarioError
+        Unknown name, unreadable file, invalid TOML, or any invalid field.
+    """
+    text, source = _read(name_or_path)
+    try:
+        data = tomllib.loads(text)
+    except tomllib.TOMLDecodeError as exc:
+        raise ScenarioError(f"{source}: invalid TOML: {exc}") from None
+    return from_mapping(data, source=source)
+
+
+def _read(name_or_path: str | Path) -> tuple[str, str]:
+    key = str(name_or_path)
+    if key in available():
+        return resources.files(__name__).joinpath(f"{key}.toml").read_text(), key
+    path = Path(key)
+    if path.suffix != ".toml" and not path.exists():
+        raise ScenarioError(f"scenario: unknown scenario {key!r} (shipped: {', '.join(available())}; or a .toml path)")
+    try:
+        return path.read_text(), str(path)
+    except OSError as exc:
+        raise ScenarioError(f"scenario: cannot read {path}: {exc.strerror}") from None
+
+
+class _Fields:
+    """Typed access to one table, recording which keys were used."""
+
+    def __init__(self, data: Any, where: str):
+        if not isinstance(data, dict):
+            raise ScenarioError(f"{where}: expected a table, got {type(data).__name__}")
+        self.data, self.where, self.used = data, where, set()
+
+    def get(self, key: str, kind: str, default: Any = None, required: bool = False) -> Any:
+        self.used.add(key)
+        if key not in self.data:
+            if required:
+                raise ScenarioError(f"{self.where}.{key}: required field is missing")
+            return default
+        return _check(self.data[key], kind, f"{self.where}.{key}")
+
+    def done(self) -> None:
+        for key in self.data:
+            if key not in self.used:
+                raise ScenarioError(f"{self.where}.{key}: unknown key")
+
+
+def _check(value: Any, kind: str, where: str) -> Any:
+    if kind == "any":
+        return value
+    if kind == "str":
+        if not isinstance(value, str):
+            raise ScenarioError(f"{where}: expected a string, got {value!r}")
+        return value
+    if kind in ("number", "positive", "nonneg"):
+        if isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(value):
+            raise ScenarioError(f"{where}: expected a finite number, got {value!r}")
+        if kind == "positive" and value <= 0:
+            raise ScenarioError(f"{where}: must be > 0, got {value!r}")
+        if kind == "nonneg" and value < 0:
+            raise ScenarioError(f"{where}: must be >= 0, got {value!r}")
+        return float(value)
+    if kind == "pose":
+        if not isinstance(value, list) or len(value) != 3:
+            raise ScenarioError(f"{where}: expected [x, y, theta], got {value!r}")
+        return tuple(_check(v, "number", f"{where}[{i}]") for i, v in enumerate(value))
+    if kind == "point":
+        if not isinstance(value, list) or len(value) != 2:
+            raise ScenarioError(f"{where}: expected [x, y], got {value!r}")
+        return tuple(_check(v, "number", f"{where}[{i}]") for i, v in enumerate(value))
+    if kind == "strlist":
+        if not isinstance(value, list) or not value:
+            raise ScenarioError(f"{where}: expected a non-empty list of strings, got {value!r}")
+        return tuple(_check(v, "str", f"{where}[{i}]") for i, v in enumerate(value))
+    raise AssertionError(kind)
+
+
+def _gains(data: Any, names: tuple[str, ...], where: str, required: bool) -> dict[str, float]:
+    if data is None:
+        if required:
+            raise ScenarioError(f"{where}: required gains are missing ({', '.join(names)})")
+        return {}
+    f = _Fields(data, where)
+    out = {n: f.get(n, "number", required=True) for n in names}
+    f.done()
+    return out
+
+
+def from_mapping(data: dict, source: str = "<mapping>") -> Scenario:
+    """Validate a scenario mapping (the parsed TOML) into a :class:`Scenario`."""
+    top = _Fields(data, "scenario")
+    name = top.get("name", "str", default=Path(source).stem)
+    duration = top.get("duration", "positive", required=True)
+    dt = top.get("dt", "positive", default=0.001)
+    if dt > duration:
+        raise ScenarioError(f"scenario.dt: must not exceed duration ({duration}), got {dt}")
+    controllers = top.get("controllers", "strlist", default=CONTROLLERS)
+    for i, c in enumerate(controllers):
+        if c not in CONTROLLERS:
+            raise ScenarioError(f"scenario.controllers[{i}]: unknown controller {c!r} (expected one of {CONTROLLERS})")
+    if len(set(controllers)) != len(controllers):
+        raise ScenarioError("scenario.controllers: each controller may appear once")
+    pf = _Fields(top.get("params", "any", default={}), "scenario.params")
+    try:
+        params = RobotParams.from_mapping(pf.data, where="scenario.params")
+    except ValueError as exc:
+        raise ScenarioError(str(exc).replace("RobotParams.", "scenario.params.")) from None
+
+    lf = _Fields(top.get("leader", "any", required=True), "scenario.leader")
+    planner = lf.get("planner", "str", default="quintic")
+    if planner not in PLANNERS:
+        raise ScenarioError(f"scenario.leader.planner: unknown planner {planner!r} (expected one of {PLANNERS})")
+    lctrl = lf.get("controller", "str", default="flatness")
+    if lctrl not in LEADER_CONTROLLERS:
+        raise ScenarioError(
+            f"scenario.leader.controller: unknown controller {lctrl!r} (expected one of {LEADER_CONTROLLERS})"
+        )
+    leader = Leader(
+        start=lf.get("start", "pose", required=True),
+        goal=lf.get("goal", "pose", required=True),
+        planner=planner,
+        controller=lctrl,
+        flatness=_gains(lf.get("flatness", "any"), FLATNESS_GAINS, "scenario.leader.flatness", lctrl == "flatness"),
+        plan_start=lf.get("plan_start", "point"),
+    )
+    lf.done()
+
+    cf = _Fields(top.get("control", "any", default={}), "scenario.control")
+    epsilon = cf.get("epsilon", "positive", default=0.01)
+    pid_filter = cf.get("pid_filter", "positive", default=100.0)
+    cf.done()
+
+    raw = top.get("followers", "any", default=[])
+    if not isinstance(raw, list):
+        raise ScenarioError("scenario.followers: expected an array of tables ([[followers]])")
+    needs_flat = "flatness" in controllers
+    needs_pid = any(c.startswith("pid") for c in controllers)
+    followers = []
+    for i, item in enumerate(raw):
+        w = f"scenario.followers[{i}]"
+        ff = _Fields(item, w)
+        followers.append(
+            Follower(
+                name=ff.get("name", "str", default=f"follower{i + 1}"),
+                l=ff.get("l", "positive", required=True),
+                phi=ff.get("phi", "number", required=True),
+                start=ff.get("start", "pose", required=True),
+                parent=ff.get("parent", "str", default="leader"),
+                flatness=_gains(ff.get("flatness", "any"), FLATNESS_GAINS, f"{w}.flatness", needs_flat),
+                pid=_gains(ff.get("pid", "any"), PID_GAINS, f"{w}.pid", needs_pid),
+            )
+        )
+        ff.done()
+    _check_names(followers)
+    top.done()
+    return Scenario(name, duration, dt, tuple(controllers), params, leader, tuple(followers),
+                    epsilon, pid_filter, source)
+
+
+def _check_names(followers: list[Follower]) -> None:
+    names = ["leader"]
+    for i, f in enumerate(followers):
+        if f.name in names:
+            raise ScenarioError(f"scenario.followers[{i}].name: duplicate robot name {f.name!r}")
+        if f.parent not in names:
+            raise ScenarioError(
+                f"scenario.followers[{i}].parent: {f.parent!r} is not the leader or an earlier follower"
+            )
+        names.append(f.name)
