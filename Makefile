@@ -4,6 +4,7 @@ VENV := .venv
 PY := $(VENV)/bin/python
 RUNTIME := $(VENV)/.runtime-installed
 DEV := $(VENV)/.dev-installed
+BENCHENV := $(VENV)/.bench-installed
 
 .PHONY: help simulate test derive check-generated bench lint clean
 
@@ -41,7 +42,11 @@ test: $(DEV)
 	$(PY) -m ruff check .
 	$(PY) -m pytest -q
 
-bench: $(DEV)
+$(BENCHENV): pyproject.toml | $(PY)
+	$(PY) -m pip install -q -e '.[test,bench]'
+	touch $(RUNTIME) $(DEV) $@
+
+bench: $(BENCHENV)
 	$(PY) -m flatsim.bench --out bench
 
 clean:
