@@ -793,6 +793,13 @@ def check_eq_28() -> Verdict:
     diff_at_equal = (parts["q_ref"] - derived).subs(pr.theta_i, pr.theta_j).applyfunc(sp.simplify)
     note = ("With theta_i = theta_j the two are identical." if all(e == 0 for e in diff_at_equal)
             else "They differ even for theta_i = theta_j.")
+    vj = sp.Symbol("v_j", positive=True)
+    row1 = fm.reference_from_heading()[1, :].T.subs(
+        {fm.theta_j[1]: 0, fm.L[1][0]: vj * sp.cos(fm.theta_j[0]), fm.L[1][1]: vj * sp.sin(fm.theta_j[0])})
+    along = (row1 - vj * sp.Matrix([sp.cos(fm.theta_j[0]), sp.sin(fm.theta_j[0])])).applyfunc(sp.simplify)
+    if all(e == 0 for e in along):
+        note += (" The derived theta_ref = theta_j is the heading of the derived reference point's own motion "
+                 "whenever the leader does not turn (its velocity is v_j [cos theta_j, sin theta_j]).")
     chosen = {pr.theta_i: 0, pr.theta_j: sp.atan(sp.Rational(1, 3)), l_ref: sp.Rational(52, 100),
               phi_ref: sp.Rational(2276, 10000), pr.x_j: 0, pr.y_j: 0}
     return symbolic_verdict("eq 28", {"q_ref": derived}, chosen=chosen, note=note, consequence=consequence_eq_28)
@@ -1089,8 +1096,10 @@ def check_eq_68() -> Verdict:
         chosen=chosen, consequence=consequence_eq_68,
         note=("With every error, integral and rate zero (the follower exactly on its reference) eq 68 commands "
               f"{plain(at_zero.T)}, but eqs 6-8 keep e = 0 only with v_i = v_ref = |F_ref'|, omega_i = omega_ref "
-              "(eq 39 on the reference). The x channel is multiplied by v_j, so at t = 0 (leader at rest) the "
-              "follower cannot move at all. Counterexample at t = 7.5 s of the Table 4 plan."),
+              "(eq 39 on the reference)."
+              + (" The whole x channel is multiplied by v_j: with the leader at rest (t = 0) eq 68 commands v_i = 0 "
+                 "whatever the error." if parts["commands"][0].subs(pr.v_j, 0) == 0 else "")
+              + " Counterexample at t = 7.5 s of the Table 4 plan."),
         derived_tex=r"[v_i, \omega_i]^T = " + tex(corrected) + r",\ v_{ref} = |\dot F_{ref}|")
     return v_
 

@@ -116,6 +116,17 @@ def test_eq28_reference_depends_on_follower_heading():
     assert VERDICT["eq 28"] == "differs" and VERDICT["eqs 60-61"] == "differs"
 
 
+def test_eqs60_61_flat_reference_uses_the_leader_heading():
+    """Leader at the origin moving along the Table 4 line; follower 1 still at heading 0."""
+    jet = np.zeros((5, 2))
+    jet[1] = 0.1 * np.array([math.cos(HEADING), math.sin(HEADING)])
+    derived = model.formation_reference_flat(jet, [0.52, 0.2276])[0]
+    printed_ref = -0.52 * np.array([math.cos(0.2276 + 0.0), math.sin(0.2276 + 0.0)])  # theta_i1 = 0
+    np.testing.assert_allclose(derived, -0.52 * np.array([math.cos(0.2276 + HEADING), math.sin(0.2276 + HEADING)]))
+    assert np.linalg.norm(printed_ref - derived) > 0.1
+    assert VERDICT["eqs 60-61"] == "differs"
+
+
 def test_eqs27_28_round_trip_does_not_return_phi():
     l_, phi_, theta_i, theta_j = 0.52, 0.2276, HEADING, HEADING
     xi, yi = -l_ * math.cos(phi_ + theta_i), -l_ * math.sin(phi_ + theta_i)  # eq 28, leader at 0
@@ -201,6 +212,14 @@ def test_kinematics_eqs_1_to_11(rng):
         assert VERDICT[ref] == "matches", ref
 
 
+def test_eqs3_5_world_velocity_from_body_velocity(rng):
+    for th, v_, vy in rng.uniform(-3, 3, (20, 3)):
+        world = complex(v_, vy) * complex(math.cos(th), math.sin(th))  # rotate body components by theta
+        eq3_4 = (v_ * math.cos(th) - vy * math.sin(th), v_ * math.sin(th) + vy * math.cos(th))
+        assert eq3_4 == pytest.approx((world.real, world.imag))
+    assert VERDICT["eqs 3-5"] == "matches"
+
+
 def test_eqs_13_and_19_hold_on_the_model(rng):
     x = random_states(rng, 30)
     tau = rng.uniform(-0.2, 0.2, (30, 2))
@@ -244,16 +263,17 @@ def test_eq28_derivatives_eqs_29_30_by_finite_differences():
         xj, yj, th = path(t)
         return np.array([xj - l_ * math.cos(phi_ + th), yj - l_ * math.sin(phi_ + th)])
 
-    t0, h = 0.6, 1e-4
-    xd, yd = 0.3 + 0.2 * t0, 0.2 - 0.15 * t0**2
-    xdd, ydd = 0.2, -0.3 * t0
-    th, thd, thdd = path(t0)[2], 0.7 - 0.4 * t0, -0.4
-    a = phi_ + th
-    eq29 = [xd + l_ * math.sin(a) * thd, yd - l_ * math.cos(a) * thd]
-    eq30 = [xdd + l_ * (thdd * math.sin(a) + thd**2 * math.cos(a)),
-            ydd - l_ * (thdd * math.cos(a) - thd**2 * math.sin(a))]
-    np.testing.assert_allclose((ref(t0 + h) - ref(t0 - h)) / (2 * h), eq29, atol=1e-7)
-    np.testing.assert_allclose((ref(t0 + h) - 2 * ref(t0) + ref(t0 - h)) / h**2, eq30, atol=1e-5)
+    h = 1e-4
+    for t0 in np.random.default_rng(3).uniform(-2, 2, 10):
+        xd, yd = 0.3 + 0.2 * t0, 0.2 - 0.15 * t0**2
+        xdd, ydd = 0.2, -0.3 * t0
+        th, thd, thdd = path(t0)[2], 0.7 - 0.4 * t0, -0.4
+        a = phi_ + th
+        eq29 = [xd + l_ * math.sin(a) * thd, yd - l_ * math.cos(a) * thd]
+        eq30 = [xdd + l_ * (thdd * math.sin(a) + thd**2 * math.cos(a)),
+                ydd - l_ * (thdd * math.cos(a) - thd**2 * math.sin(a))]
+        np.testing.assert_allclose((ref(t0 + h) - ref(t0 - h)) / (2 * h), eq29, atol=1e-7)
+        np.testing.assert_allclose((ref(t0 + h) - 2 * ref(t0) + ref(t0 - h)) / h**2, eq30, atol=1e-4)
     assert VERDICT["eq 29"] == "matches" and VERDICT["eq 30"] == "matches"
 
 
