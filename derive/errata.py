@@ -670,6 +670,12 @@ def check_eq_23() -> Verdict:
     internal = all(e == 0 for e in (parts["theta form"] - parts["state form"]).applyfunc(sp.simplify))
     note = ("Its two printed forms (theta_dot and x_k) agree with each other." if internal
             else "Its two printed forms (theta_dot and x_k) do NOT agree with each other.")
+    p19, _ = pr.normalise(pr.eq_19())
+    from_19 = (p19["M_bar"].inv() * (p19["E_bar"] * pj.torque - p19["V_bar"])).applyfunc(sp.simplify)
+    vs19 = (parts["state form"][3:, 0] - from_19).applyfunc(sp.simplify)
+    if any(e != 0 for e in vs19):
+        note += (" Eq 19 as printed, solved for [v_dot, omega_dot], gives " + plain(from_19.T)
+                 + ": eq 23 does not follow from the printed eq 19 either (the error is in that step).")
     chosen = {v: sp.Rational(1, 5), omega: sp.Rational(1, 10), theta: sp.atan(sp.Rational(1, 3)),
               tau_r: sp.Rational(1, 50), tau_l: sp.Rational(1, 100)}
     return symbolic_verdict("eq 23", {"state form": pj.reduced_dynamics()},
@@ -700,8 +706,16 @@ def check_eq_24() -> Verdict:
     B = f.jacobian(pj.torque).applyfunc(sp.simplify)
     printed_parts = {"A(x) x": parts["A(x)"] * parts["x"], "input matrix": parts["input matrix"]}
     chosen = {v: sp.Rational(1, 5), omega: sp.Rational(1, 10), theta: sp.atan(sp.Rational(1, 3))}
+    p23, _ = pr.normalise(pr.eq_23())
+    B23 = p23["state form"].jacobian(pj.torque).applyfunc(sp.simplify)
+    vs23 = (printed_parts["input matrix"] - B23).applyfunc(sp.simplify)
+    dropped = all(sp.simplify(e) == 0 for e in (printed_parts["input matrix"][4, :] / (d**2 * m + I) - B23[4, :]))
+    note = ("Its input matrix also disagrees with eq 23 as printed: difference " + plain(vs23)
+            + (" (its omega row is eq 23's times d^2 m_0 + I_0: the factor 1/(d^2 m_0 + I_0) is dropped)."
+               if dropped else ".") if any(e != 0 for e in vs23)
+            else "Its input matrix agrees with eq 23 as printed.")
     v_ = symbolic_verdict("eq 24", {"A(x) x": drift, "input matrix": B}, printed_parts=printed_parts,
-                          chosen=chosen, consequence=consequence_eq_24,
+                          chosen=chosen, consequence=consequence_eq_24, note=note,
                           derived_tex=r"A(x)\,x = " + tex(drift) + r",\quad B = " + tex(B))
     return v_
 
