@@ -128,7 +128,7 @@ def snum(value: float) -> str:
     return num(value, zero=SIM_ZERO)
 
 
-def vec(values) -> str:
+def vec(values: Any) -> str:
     """A tuple of numbers, each with :func:`num`."""
     return "(" + ", ".join(num(v_) for v_ in np.ravel(values)) + ")"
 
@@ -149,7 +149,7 @@ _LABELS = {
 }
 
 
-def tex(obj) -> str:
+def tex(obj: Any) -> str:
     """LaTeX of a SymPy object (or tuple of ``(lhs, rhs)`` pairs) in the text's notation."""
     if isinstance(obj, tuple):
         if obj and all(isinstance(p, tuple) and len(p) == 2 for p in obj):
@@ -170,7 +170,7 @@ def tex_parts(parts: dict[str, Any]) -> str:
     return r",\quad ".join(out)
 
 
-def plain(obj) -> str:
+def plain(obj: Any) -> str:
     """Plain-text form of a SymPy object for ``detail``."""
     if isinstance(obj, sp.MatrixBase):
         return "[" + "; ".join(", ".join(sp.sstr(e) for e in obj.row(i)) for i in range(obj.rows)) + "]"
@@ -206,7 +206,7 @@ DEFAULT_POINT: dict[sp.Symbol, sp.Expr] = {
 }
 
 
-def point_for(objs, chosen: dict | None = None) -> dict:
+def point_for(objs: list, chosen: dict | None = None) -> dict:
     """Table 3 parameters, then ``chosen``, then :data:`DEFAULT_POINT`, then nice values."""
     pt: dict = dict(TABLE3)
     for s_ in _symbols_of(*objs):
@@ -223,7 +223,7 @@ def point_for(objs, chosen: dict | None = None) -> dict:
     return pt
 
 
-def evaluate(obj, pt: dict) -> np.ndarray:
+def evaluate(obj: Any, pt: dict) -> np.ndarray:
     """Numeric value of ``obj`` at ``pt`` (all free symbols must be given)."""
     M = _as_matrix(obj).xreplace(pt).evalf(30)
     left = M.free_symbols
@@ -236,7 +236,7 @@ def _wrap(a: np.ndarray) -> np.ndarray:
     return (a + np.pi) % (2 * np.pi) - np.pi
 
 
-def reduce_angles(expr):
+def reduce_angles(expr: sp.Expr) -> sp.Expr:
     """Rewrite the ``atan2`` in an angle expression, valid modulo ``2 pi``.
 
     ``atan2(k sin u, k cos u) -> u`` (``k > 0``) or ``u + pi`` (``k < 0``), innermost first;
@@ -267,7 +267,7 @@ def reduce_angles(expr):
     return expr
 
 
-def _mod_2pi(expr):
+def _mod_2pi(expr: sp.Expr) -> sp.Expr:
     """``expr`` with its constant term reduced to ``[-pi, pi)``."""
     expr = sp.expand(expr)
     if not expr.free_symbols:
@@ -276,7 +276,7 @@ def _mod_2pi(expr):
     return rest + const - 2 * sp.pi * sp.floor((const + sp.pi) / (2 * sp.pi))
 
 
-def difference(P, D, angle: bool = False):
+def difference(P: Any, D: Any, angle: bool = False) -> sp.Matrix:
     """``simplify(P - D)`` elementwise; for angles reduced modulo ``2 pi``."""
     Pm, Dm = _as_matrix(P), _as_matrix(D)
     if Pm.shape != Dm.shape:
@@ -343,7 +343,7 @@ def compare(printed: dict[str, Any], derived: dict[str, Any], *, chosen: dict | 
     raise RuntimeError("compare: symbolic difference nonzero but no numeric counterexample found")
 
 
-def describe_point(pt: dict, only=None) -> str:
+def describe_point(pt: dict, only: set | None = None) -> str:
     """``name=value`` for the non-parameter symbols of a counterexample point."""
     keys = sorted((k for k in pt if k not in TABLE3 and (only is None or k in only)), key=lambda s_: s_.name)
     return ", ".join(f"{k.name}={num(float(sp.N(pt[k])))}" for k in keys)
@@ -383,7 +383,8 @@ def derived_eq47() -> sp.Matrix:
     return sp.Matrix(rows).jacobian(sp.Matrix(coeffs))
 
 
-def quintic(start, goal, duration, start_rate=(0, 0), goal_rate=(0, 0)) -> tuple[sp.Expr, sp.Expr]:
+def quintic(start: Any, goal: Any, duration: Any, start_rate: Any = (0, 0),
+            goal_rate: Any = (0, 0)) -> tuple[sp.Expr, sp.Expr]:
     """Exact quintics ``F1(t), F2(t)`` through eq 47 (derived), zero boundary accelerations."""
     A = derived_eq47().subs(pr.T, duration)
     out = []
@@ -741,16 +742,19 @@ def _reference_point(leader_xy, theta_lead: float, l_: float, phi_: float, theta
     return np.array([leader_xy[0] - l_ * math.cos(a), leader_xy[1] - l_ * math.sin(a)])
 
 
+@cache
 def _derived_reference_fn():
     """Lambdified derived reference point (row 0 of eqs 28-30 with theta_j)."""
     row0 = fm.reference_from_heading()[0, :]
     return sp.lambdify([fm.L[0][0], fm.L[0][1], fm.theta_j[0], l_ref, phi_ref], list(row0), "numpy")
 
 
+@cache
 def _measure_fn():
     return sp.lambdify([fm.x_j, fm.y_j, fm.theta_j[0], fm.x_i, fm.y_i], list(fm.measure()), "numpy")
 
 
+@cache
 def _printed27_fn():
     return sp.lambdify([pr.x_j, pr.y_j, pr.theta_j, pr.x_i, pr.y_i], list(pr.eq_27().parts["l_phi"]), "numpy")
 
