@@ -2,7 +2,8 @@
 
 Subcommands
 -----------
-simulate   run a scenario, write metrics.json, timeseries.npz, figures and REPORT.md
+simulate   run a scenario, write metrics.json, timeseries.npz, figures, formation.gif, REPORT.md
+animate    animate a result folder into a GIF (or MP4 with ffmpeg)
 scenarios  list the shipped scenarios
 check      compare the generated NumPy and CasADi maps on random inputs
 """
@@ -17,9 +18,26 @@ from pathlib import Path
 import numpy as np
 
 
+def save_timeseries(result, path: Path) -> None:
+    """Compact time series: one ``.npz`` (float32 beyond 50 robots), written atomically."""
+    from flatsim.io import write_atomic
+
+    sc = result.scenario
+    dtype = np.float32 if len(result.states[result.primary]) > 50 else np.float64
+    arrays = {"time": result.time, "controllers": np.array(sc.controllers), "primary": np.array(result.primary),
+              "robots": np.array(list(result.states[result.primary])), "scenario": np.array(sc.name),
+              "plan": result.plan.eval(result.time, order=0)[:, 0]}
+    for variant in sc.controllers:
+        for robot, st in result.states[variant].items():
+            arrays[f"{variant}/{robot}/state"] = st.astype(dtype)
+            arrays[f"{variant}/{robot}/reference"] = result.references[variant][robot].astype(dtype)
+            arrays[f"{variant}/{robot}/inputs"] = result.inputs[variant][robot].astype(dtype)
+    write_atomic(path, lambda p: np.savez_compressed(p, **arrays))
+
+
 def _simulate(args) -> int:
-    from flatsim import plots, report, scenarios, simulate
-    from flatsim.io import write_atomic, write_json, write_text
+    from flatsim import metrics, plots, report, scenarios, simulate
+    from flatsim.io import write_json, write_text
 
     sc = scenarios.load(args.scenario)  # validate before anything is written
     start = time.perf_counter()
@@ -28,20 +46,31 @@ def _simulate(args) -> int:
     out = Path(args.out)
     figures = [] if args.no_figures else plots.all_figures(result, out)
     write_json(out / "metrics.json", result.metrics)
-    arrays = {"time": result.time}
-    for variant in sc.controllers:
-        for robot, st in result.states[variant].items():
-            arrays[f"{variant}/{robot}/state"] = st
-            arrays[f"{variant}/{robot}/reference"] = result.references[variant][robot]
-            arrays[f"{variant}/{robot}/inputs"] = result.inputs[variant][robot]
-    write_atomic(out / "timeseries.npz", lambda p: np.savez_compressed(p, **arrays))
-    notes = [f"Simulated in {elapsed:.2f} s ({args.backend} backend)."]
+    save_timeseries(result, out / "timeseries.npz")
+    if not args.no_animation:
+        from flatsim.animate import animate
+
+        animate(out, out / "formation.gif")
+    warnings = metrics.safety_warnings(result.metrics)
+    for line in warnings:
+        print(line, file=sys.stderr)
+    notes = [f"Simulated in {elapsed:.2f} s ({args.backend} backend).", *warnings]
+    if not args.no_animation:
+        notes.append("Animation: [formation.gif](formation.gif).")
     write_text(out / "REPORT.md", report.render(result, figures, notes))
     flat = result.metrics["controllers"].get(result.primary, {})
     for robot, m in flat.items():
         print(f"{sc.name} {result.primary} {robot}: max position error {m['position_error']['max']:.4g} m")
     print(f"wrote {out}/metrics.json, REPORT.md, timeseries.npz and {len(figures)} figures in "
           f"{time.perf_counter() - start:.1f} s")
+    return 0
+
+
+def _animate(args) -> int:
+    from flatsim.animate import animate
+
+    path = animate(Path(args.result_dir), Path(args.out), args.controller, args.frames)
+    print(f"wrote {path}")
     return 0
 
 
@@ -73,7 +102,14 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--out", default="results", help="output folder")
     p.add_argument("--backend", choices=("casadi", "numpy"), default="casadi")
     p.add_argument("--no-figures", action="store_true", help="skip the PNG figures")
+    p.add_argument("--no-animation", action="store_true", help="skip formation.gif")
     p.set_defaults(func=_simulate)
+    p = sub.add_parser("animate", help="animate a result folder")
+    p.add_argument("result_dir", help="folder written by simulate")
+    p.add_argument("--out", default="formation.gif", help="output .gif (or .mp4 with ffmpeg)")
+    p.add_argument("--controller", default=None, help="controller to show (default: the primary one)")
+    p.add_argument("--frames", type=int, default=100)
+    p.set_defaults(func=_animate)
     p = sub.add_parser("scenarios", help="list shipped scenarios")
     p.set_defaults(func=_scenarios)
     p = sub.add_parser("check", help="generated NumPy against generated CasADi on random inputs")

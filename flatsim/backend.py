@@ -41,6 +41,13 @@ class NumpyBackend:
     def concat(parts: list) -> Column:
         return parts[0] if len(parts) == 1 else np.concatenate(parts)
 
+    @staticmethod
+    def scatter(c: Column, index: np.ndarray, n: int) -> Column:
+        """A column of length ``n``: ``c`` at ``index``, zero elsewhere."""
+        out = np.zeros(n)
+        out[index] = c[: len(index)]
+        return out
+
     def call(self, name: str, *args):
         """Call generated ``name`` with column lists (vectors) or lists of row pairs (jets)."""
         arrays = [np.stack([np.stack(row, -1) for row in a], -2) if isinstance(a[0], list | tuple)
@@ -82,13 +89,22 @@ class CasadiBackend:
         return self.ca.SX.zeros(self._col(c).shape)
 
     def gather(self, c, index: np.ndarray):
-        return self._col(c)[[int(i) for i in index]]
+        return self._col(c)[[int(i) for i in index], :]
 
     def full(self, n: int, value):
         return self.ca.repmat(self._col(value) if not np.isscalar(value) else self.ca.SX(value), n, 1)
 
     def concat(self, parts: list):
         return self.ca.vertcat(*[self._col(p) for p in parts])
+
+    def scatter(self, c, index: np.ndarray, n: int):
+        """A column of length ``n``: ``c`` at ``index``, zero elsewhere (sparse selection)."""
+        ca = self.ca
+        c = self._col(c)
+        select = ca.DM(n, c.size1())
+        for j, i in enumerate(index):
+            select[int(i), j] = 1.0
+        return ca.mtimes(ca.SX(select), c)
 
     def _wrapped(self, name: str, jets: tuple[bool, ...], n: int):
         """``name`` with flat-jet inputs/outputs as row-major vectors, mapped over ``n``."""
@@ -105,7 +121,9 @@ class CasadiBackend:
             outs = f(*call_args)
             outs = outs if isinstance(outs, tuple) else (outs,)
             flat = [ca.reshape(o.T, o.numel(), 1) if o.size2() > 1 else o for o in outs]
-            self._mapped[key] = (ca.Function(f"{name}_cols", ins, flat).map(n), [o.size1() for o in outs],
+            base = ca.Function(f"{name}_cols", ins, flat)
+            # n == 1: the plain Function; calling it on SX inlines it (CSE and dead-code removal apply)
+            self._mapped[key] = (base if n == 1 else base.map(n), [o.size1() for o in outs],
                                  [o.size2() for o in outs])
         return self._mapped[key]
 

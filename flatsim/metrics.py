@@ -70,4 +70,70 @@ def team_metrics(result) -> dict:
                 entry["bearing_error"] = summary(t, bear)
             robots[robot] = entry
         out["controllers"][variant] = robots
+    out["team"] = {variant: team_summary(result, variant) for variant in sc.controllers}
+    return out
+
+
+def safety_warnings(metrics: dict) -> list[str]:
+    """One line per controller whose robots came closer than the safety radius."""
+    lines = []
+    for variant, team in metrics.get("team", {}).items():
+        if team.get("first_below_safety_radius") is not None:
+            a, b = team["min_distance_pair"]
+            lines.append(
+                f"warning: {metrics['scenario']} {variant}: robots come within {team['min_distance']:.3g} m "
+                f"(< safety radius {team['safety_radius']} m) first at t = {team['first_below_safety_radius']:.3g} s; "
+                f"closest: {a} and {b} at t = {team['min_distance_time']:.3g} s"
+            )
+    return lines
+
+
+#: at most this many instants are searched for the closest pair in large teams
+MAX_PAIR_SAMPLES = 150
+
+
+def closest_approach(time: np.ndarray, xy: np.ndarray) -> tuple[float, float, tuple[int, int], np.ndarray]:
+    """Minimum distance between any two robots over time.
+
+    ``xy`` ``(n_t, n_robots, 2)``. Returns ``(distance, time, (i, j), per-instant minima)``;
+    teams of more than 100 robots are searched at most at :data:`MAX_PAIR_SAMPLES` instants.
+    """
+    n_t, n, _ = xy.shape
+    if n < 2:
+        return float("inf"), 0.0, (0, 0), np.full(n_t, np.inf)
+    idx = np.arange(n_t) if n <= 100 else np.unique(np.linspace(0, n_t - 1, MAX_PAIR_SAMPLES).astype(int))
+    minima = np.full(len(idx), np.inf)
+    pairs = np.zeros((len(idx), 2), dtype=int)
+    iu = np.triu_indices(n, 1)
+    step = max(1, 2_000_000 // (n * n))
+    for a in range(0, len(idx), step):
+        p = xy[idx[a : a + step]]
+        d = np.linalg.norm(p[:, :, None, :] - p[:, None, :, :], axis=-1)[:, iu[0], iu[1]]
+        k = np.argmin(d, axis=1)
+        minima[a : a + step] = d[np.arange(len(k)), k]
+        pairs[a : a + step] = np.column_stack([iu[0][k], iu[1][k]])
+    best = int(np.argmin(minima))
+    return float(minima[best]), float(time[idx[best]]), (int(pairs[best, 0]), int(pairs[best, 1])), \
+        np.interp(np.arange(n_t), idx, minima)
+
+
+def team_summary(result, variant: str) -> dict:
+    """Whole-team figures for one controller: formation error, closest approach, safety."""
+    sc = result.scenario
+    t = result.time
+    states, refs = result.states[variant], result.references[variant]
+    names = list(states)
+    followers = [r for r in names if r != "leader"]
+    out: dict = {"safety_radius": sc.safety_radius}
+    if followers:
+        err = np.stack([np.linalg.norm(states[r][:, :2] - refs[r], axis=-1) for r in followers])
+        out["formation_error_max"] = float(err.max())
+        out["formation_error_rms"] = float(np.sqrt(np.mean(err**2)))
+    xy = np.stack([states[r][:, :2] for r in names], axis=1)
+    dist, when, (i, j), minima = closest_approach(t, xy)
+    out["min_distance"] = dist if np.isfinite(dist) else None
+    out["min_distance_time"] = when
+    out["min_distance_pair"] = [names[i], names[j]]
+    below = np.flatnonzero(minima < sc.safety_radius)
+    out["first_below_safety_radius"] = float(t[below[0]]) if len(below) else None
     return out

@@ -105,86 +105,115 @@ def nominal_inputs(rows: np.ndarray) -> np.ndarray:
 
 
 def open_loop_signals(team: Team, traj: FlatTrajectory, t: np.ndarray, params) -> np.ndarray:
-    """Nominal signals ``(len(t), n, 6)`` for the open-loop robots (zeros for the others):
+    """Nominal signals ``(len(t), n_open_loop, 6)`` for the open-loop robots (``team.open_loop``):
     ``[v, omega, u_bar, omega_dot, x_ref, y_ref]``.
 
     Leaders: the plan's own inputs (rest limits exact). Followers: the inputs along their
     reference built by eqs 28-30 on the *planned* leader motion (no robot measures
     anything in open loop).
     """
-    out = np.zeros((len(t), team.n, 6))
+    out = np.zeros((len(t), max(1, len(team.open_loop)), 6))
     state, torque = traj.states(t, params)
     rate = model.dynamics(state, torque, params)
     leader_nominal = np.column_stack([state[:, 3], state[:, 4], rate[:, 3], rate[:, 4]])
     rows = traj.eval(t, order=3)
     heading = heading_jet(traj, t, params)
-    for i in np.flatnonzero(team.kind == KIND_OPEN_LOOP):
+    for j, i in enumerate(team.open_loop):
         if team.parent[i] < 0:
-            out[:, i, :4] = leader_nominal
-            out[:, i, 4:] = rows[:, 0]
+            out[:, j, :4] = leader_nominal
+            out[:, j, 4:] = rows[:, 0]
         else:
             ref = model.formation_reference(rows, heading, team.l_phi[i])
-            out[:, i, :4] = nominal_inputs(ref)
-            out[:, i, 4:] = ref[:, 0]
+            out[:, j, :4] = nominal_inputs(ref)
+            out[:, j, 4:] = ref[:, 0]
     return out
 
 
-def closed_loop_rate(B, team: Team, X: list, plan_rows: list, nominal: list, eps, n_filter):
-    """Rates of the closed-loop team state and what was applied (columns, any backend).
+#: per-robot parameter rows (see :meth:`Team.param_matrix`)
+PARAMS = ("m_ol", "m_fl", "m_pid", "rho0_x", "rho1_x", "rho0_y", "rho1_y",
+          "kp_x", "ki_x", "kd_x", "kp_y", "ki_y", "kd_y", "printed", "l", "phi")
+#: what a robot broadcasts: flat rows F..F''' (8), heading jet (4), speed (1)
+BROADCAST = 13
 
-    Level by level: leaders track ``plan_rows`` (rows ``F_d..F_d'''``), followers the
-    reference eqs 28-30 build from their parent's broadcast flat and heading jets.
+
+def robot_rates(B, X: list, ref: list, lead_speed, lead_rate, nominal: list, P: list, eps, n_filter,
+                laws: frozenset):
+    """Closed-loop rates of a set of robots with known references (columns, any backend).
+
+    ``X`` the eight state columns, ``ref`` rows ``F_ref..F_ref'''``, ``nominal`` the six
+    open-loop signals, ``P`` the columns of :data:`PARAMS`; the kind masks blend the laws
+    in ``laws`` (only those are built). Returns ``(rates[8], aux[4], broadcast[13])``.
     """
-    cols = {name: [] for name in ("dx", "dy", "dth", "dv", "dix", "diy", "dzx", "dzy", "v", "omega", "rx", "ry")}
-    bc_rows: list = [[[], []] for _ in range(4)]
-    bc_head: list = [[] for _ in range(4)]
-    for s in team.level_slices:
+    m_ol, m_fl, m_pid = P[0], P[1], P[2]
+    pose, v_state = X[:3], X[3]
+    zero = B.zeros_like(X[0])
+    v_app, omega, u_bar, u_bar_dot, omega_dot = zero, zero, zero, zero, zero
+    d_int, d_filt = [zero, zero], [zero, zero]
+    rx, ry = ref[0][0], ref[0][1]
+    if "flatness" in laws:
+        fo = control.flatness_law(B, pose, v_state, ref, P[3:7], eps)
+        v_app, omega, u_bar = m_fl * v_state, m_fl * fo.omega, m_fl * fo.u_bar
+        u_bar_dot, omega_dot = m_fl * fo.u_bar_dot, m_fl * fo.omega_dot
+    if "pid" in laws:
+        po = control.pid_law(B, pose, ref, lead_speed, lead_rate, X[4:6], X[6:8], P[7:13], n_filter, P[13])
+        v_app, omega = v_app + m_pid * po.v, omega + m_pid * po.omega
+        d_int = [m_pid * e for e in po.integral_dot]
+        d_filt = [m_pid * e for e in po.filter_dot]
+    if "open_loop" in laws:
+        nv, nw, nu, nwd, nrx, nry = nominal
+        v_app, omega, u_bar = v_app + m_ol * nv, omega + m_ol * nw, u_bar + m_ol * nu
+        omega_dot = omega_dot + m_ol * nwd
+        rx, ry = m_ol * nrx + (1 - m_ol) * rx, m_ol * nry + (1 - m_ol) * ry
+    rows, head = control.broadcast(B, pose, v_app, u_bar, omega, u_bar_dot, omega_dot)
+    c, s = B.cos(pose[2]), B.sin(pose[2])
+    rates = [v_app * c, v_app * s, omega, m_fl * u_bar, *d_int, *d_filt]
+    return rates, [v_app, omega, rx, ry], [*rows[0], *rows[1], *rows[2], *rows[3], *head, v_app]
+
+
+def _laws(kinds) -> frozenset:
+    names = {KIND_OPEN_LOOP: "open_loop", KIND_FLATNESS: "flatness", KIND_PID: "pid"}
+    return frozenset(names[int(k)] for k in np.unique(kinds))
+
+
+def follower_reference(B, parent_bc: list, l, phi):  # noqa: E741 (the dissertation's l)
+    """Reference rows of followers from their parents' broadcasts (eqs 28-30)."""
+    rows = [[parent_bc[2 * r], parent_bc[2 * r + 1]] for r in range(4)]
+    return B.call("formation_reference", rows, parent_bc[8:12], [l, phi])
+
+
+def closed_loop_rate(B, team: Team, X: list, plan_rows: list, nominal: list, eps, n_filter):
+    """Rates of the whole team, level by level (columns over robots; NumPy backend).
+
+    Leaders track ``plan_rows`` (rows ``F_d..F_d'''``), followers the reference eqs 28-30
+    build from their parent's broadcast. ``nominal`` holds the six signal columns of the
+    open-loop robots only (order of ``team.open_loop``).
+    Returns ``(rates[8], aux)`` with ``aux`` columns ``v, omega, rx, ry``.
+    """
+    n = team.n
+    nominal = [B.scatter(c, team.open_loop, n) for c in nominal]
+    P = team.param_matrix()
+    rates_parts, aux_parts, bc_parts = [], [], []
+    for g in team.groups:
+        s = g.robots
         n_s = s.stop - s.start
-        pose = [X[0][s], X[1][s], X[2][s]]
-        v_state = X[3][s]
-        kind = team.kind[s]
-        m_ol, m_fl, m_pid = ((kind == k).astype(float) for k in (KIND_OPEN_LOOP, KIND_FLATNESS, KIND_PID))
-        if s.start == 0:
+        Ps = [P[:, k][s] for k in range(len(PARAMS))]
+        if g.level == 0:
             ref = [[B.full(n_s, plan_rows[r][0]), B.full(n_s, plan_rows[r][1])] for r in range(4)]
-            lead_speed = B.full(n_s, 0.0)
-            lead_rate = B.full(n_s, 0.0)
+            lead_speed = lead_rate = B.full(n_s, 0.0)
         else:
-            par = team.parent[s]
-            prow = [[B.gather(B.concat(bc_rows[r][i]), par) for i in range(2)] for r in range(4)]
-            phead = [B.gather(B.concat(bc_head[k]), par) for k in range(4)]
-            ref = B.call("formation_reference", prow, phead, [team.l_phi[s, 0], team.l_phi[s, 1]])
-            lead_speed = B.gather(B.concat(cols["v"]), par)
-            lead_rate = phead[1]
-        g = team.flat_gains[s]
-        fo = control.flatness_law(B, pose, v_state, ref, [g[:, 0], g[:, 1], g[:, 2], g[:, 3]], B.full(n_s, eps))
-        pg = team.pid_gains[s]
-        po = control.pid_law(
-            B, pose, ref, lead_speed, lead_rate, [X[4][s], X[5][s]], [X[6][s], X[7][s]],
-            [pg[:, i] for i in range(6)], B.full(n_s, n_filter), team.printed[s],
+            bc = [B.gather(B.concat([part[k] for part in bc_parts]), team.parent[s]) for k in range(BROADCAST)]
+            ref = follower_reference(B, bc, Ps[14], Ps[15])
+            lead_speed, lead_rate = bc[12], bc[9]
+        rates, aux, bc_s = robot_rates(
+            B, [c[s] for c in X], ref, lead_speed, lead_rate, [c[s] for c in nominal], Ps,
+            B.full(n_s, eps), B.full(n_s, n_filter), _laws(team.kind[s]),
         )
-        nv, nw, nu, nwd, nrx, nry = (nominal[k][s] for k in range(6))
-        v_app = m_fl * v_state + m_pid * po.v + m_ol * nv
-        omega = m_fl * fo.omega + m_pid * po.omega + m_ol * nw
-        u_bar = m_fl * fo.u_bar + m_ol * nu
-        rows, head = control.broadcast(
-            B, pose, v_app, u_bar, omega, m_fl * fo.u_bar_dot, m_fl * fo.omega_dot + m_ol * nwd
-        )
-        for r in range(4):
-            for i in range(2):
-                bc_rows[r][i].append(rows[r][i])
-            bc_head[r].append(head[r])
-        c, sn = B.cos(pose[2]), B.sin(pose[2])
-        for name, value in (
-            ("dx", v_app * c), ("dy", v_app * sn), ("dth", omega), ("dv", m_fl * fo.u_bar),
-            ("dix", m_pid * po.integral_dot[0]), ("diy", m_pid * po.integral_dot[1]),
-            ("dzx", m_pid * po.filter_dot[0]), ("dzy", m_pid * po.filter_dot[1]),
-            ("v", v_app), ("omega", omega),
-            ("rx", m_ol * nrx + (1 - m_ol) * ref[0][0]), ("ry", m_ol * nry + (1 - m_ol) * ref[0][1]),
-        ):
-            cols[name].append(value)
-    full = {k: B.concat(v) for k, v in cols.items()}
-    rates = [full[k] for k in ("dx", "dy", "dth", "dv", "dix", "diy", "dzx", "dzy")]
-    return rates, full
+        rates_parts.append(rates)
+        aux_parts.append(aux)
+        bc_parts.append(bc_s)
+    rates = [B.concat([p[k] for p in rates_parts]) for k in range(len(STATE))]
+    aux = {name: B.concat([p[k] for p in aux_parts]) for k, name in enumerate(("v", "omega", "rx", "ry"))}
+    return rates, aux
 
 
 def initial_state(team: Team) -> np.ndarray:
@@ -196,6 +225,8 @@ def initial_state(team: Team) -> np.ndarray:
 
 AUX = ("v", "omega", "rx", "ry")
 BACKENDS = ("casadi", "numpy")
+#: steps per ``mapaccum`` call (building one grows faster than linearly with its length)
+CHUNK = 500
 
 
 def _numpy_rate(team: Team, sc: Scenario):
@@ -213,47 +244,73 @@ def _numpy_rate(team: Team, sc: Scenario):
 
 
 def casadi_rate(team: Team, sc: Scenario):
-    """The closed-loop rate as one CasADi Function ``(X, plan_rows, nominal) -> (X', aux)``."""
+    """The closed-loop rate as a CasADi Function ``(X (8, n), plan (8, 1), nominal (6, n_ol))
+    -> (X' (8, n), aux (4, n))``, robots as columns.
+
+    One robot's laws are built once as an SX Function (a leader's and a follower's) and
+    mapped over the robots of each level, so the graph and the generated C grow with the
+    number of levels, not of robots.
+    """
     import casadi as ca
 
     from flatsim.backend import CasadiBackend
 
     B = CasadiBackend()
-    n = team.n
-    X = ca.SX.sym("X", n, len(STATE))
-    P = ca.SX.sym("plan", 4, 2)
-    N = ca.SX.sym("nominal", n, 6)
-    rates, aux = closed_loop_rate(
-        B, team, [X[:, i] for i in range(len(STATE))], [[P[r, 0], P[r, 1]] for r in range(4)],
-        [N[:, k] for k in range(6)], sc.epsilon, sc.pid_filter,
-    )
-    return ca.Function("closed_loop_rate", [X, P, N], [ca.horzcat(*rates), ca.horzcat(*[aux[k] for k in AUX])])
+    laws = _laws(team.kind)
+    x = ca.SX.sym("x", len(STATE))
+    nom = ca.SX.sym("nominal", 6)
+    p = ca.SX.sym("p", len(PARAMS))
+    one = {"eps": ca.SX(sc.epsilon), "n_filter": ca.SX(sc.pid_filter)}
 
+    def robot_functions(name: str, source, ref, lead_speed, lead_rate):
+        """``{has_children: Function}``: robots nobody follows need no broadcast, and CasADi
+        drops what only the broadcast used (the input rates, the reference jerk)."""
+        rates, aux, bc = robot_rates(B, [x[i] for i in range(len(STATE))], ref, lead_speed, lead_rate,
+                                     [nom[i] for i in range(6)], [p[i] for i in range(len(PARAMS))],
+                                     one["eps"], one["n_filter"], laws)
+        outs = [ca.vertcat(*rates), ca.vertcat(*aux)]
+        return {True: ca.Function(f"{name}_parent", [x, source, nom, p], [*outs, ca.vertcat(*bc)]),
+                False: ca.Function(f"{name}_leaf", [x, source, nom, p], outs)}
 
-def _integrate_numpy(team, sc, X0, plan_jets, nominal, n_steps, h):
-    rate = _numpy_rate(team, sc)
-    hist = np.empty((n_steps + 1, team.n, len(STATE)))
-    aux_hist = np.empty((n_steps + 1, team.n, len(AUX)))
-    X = X0
-    for k in range(n_steps + 1):
-        k1, aux = rate(X, plan_jets[2 * k], nominal[2 * k])
-        hist[k], aux_hist[k] = X, aux
-        if k == n_steps:
-            break
-        k2, _ = rate(X + h / 2 * k1, plan_jets[2 * k + 1], nominal[2 * k + 1])
-        k3, _ = rate(X + h / 2 * k2, plan_jets[2 * k + 1], nominal[2 * k + 1])
-        k4, _ = rate(X + h * k3, plan_jets[2 * k + 2], nominal[2 * k + 2])
-        X = X + h / 6 * (k1 + 2 * k2 + 2 * k3 + k4)
-    return hist, aux_hist
+    plan = ca.SX.sym("plan", 8)
+    leader = robot_functions("leader_rates", plan, [[plan[2 * r], plan[2 * r + 1]] for r in range(4)],
+                             ca.SX(0), ca.SX(0))
+    parent_bc = ca.SX.sym("parent", BROADCAST)
+    pbc = [parent_bc[k] for k in range(BROADCAST)]
+    follower = robot_functions("follower_rates", parent_bc, follower_reference(B, pbc, p[14], p[15]),
+                               pbc[12], pbc[9])
+
+    n, n_ol = team.n, max(1, len(team.open_loop))
+    X = ca.MX.sym("X", len(STATE), n)
+    PLAN = ca.MX.sym("plan", 8, 1)
+    NOM = ca.MX.sym("nominal", 6, n_ol)
+    nominal = ca.MX.zeros(6, n)
+    if len(team.open_loop):
+        nominal[:, [int(i) for i in team.open_loop]] = NOM
+    PAR = ca.DM(team.param_matrix().T)
+    rates, aux, bcs = [], [], []
+    for g in team.groups:
+        s = g.robots
+        n_s = s.stop - s.start
+        if g.level == 0:
+            fn, source = leader[g.has_children], ca.repmat(PLAN, 1, n_s)
+        else:
+            fn, source = follower[g.has_children], ca.horzcat(*bcs)[:, [int(i) for i in team.parent[s]]]
+        out = fn.map(n_s)(X[:, s], source, nominal[:, s], PAR[:, s])
+        rates.append(out[0])
+        aux.append(out[1])
+        if g.has_children:
+            bcs.append(out[2])
+    return ca.Function("closed_loop_rate", [X, PLAN, NOM], [ca.horzcat(*rates), ca.horzcat(*aux)])
 
 
 def rk4_step_function(f, h: float):
     """One RK4 step of the CasADi rate ``f`` as a Function of the state and stage inputs."""
     import casadi as ca
 
-    X = ca.SX.sym("X", *f.size_in(0))
-    P = [ca.SX.sym(f"plan{i}", *f.size_in(1)) for i in range(3)]
-    N = [ca.SX.sym(f"nominal{i}", *f.size_in(2)) for i in range(3)]
+    X = ca.MX.sym("X", *f.size_in(0))
+    P = [ca.MX.sym(f"plan{i}", *f.size_in(1)) for i in range(3)]
+    N = [ca.MX.sym(f"nominal{i}", *f.size_in(2)) for i in range(3)]
     k1, aux = f(X, P[0], N[0])
     k2, _ = f(X + h / 2 * k1, P[1], N[1])
     k3, _ = f(X + h / 2 * k2, P[1], N[1])
@@ -261,39 +318,113 @@ def rk4_step_function(f, h: float):
     return ca.Function("rk4_step", [X, *P, *N], [X + h / 6 * (k1 + 2 * k2 + 2 * k3 + k4), aux])
 
 
-#: steps per ``mapaccum`` call (building one grows faster than linearly with its length)
-CHUNK = 500
+class _Recorder:
+    """Keeps every ``every``-th step of the state and the applied inputs."""
+
+    def __init__(self, n_steps: int, every: int, n: int):
+        self.every = every
+        self.steps = np.arange(0, n_steps + 1, every)
+        if self.steps[-1] != n_steps:
+            self.steps = np.append(self.steps, n_steps)
+        self.X = np.empty((len(self.steps), n, len(STATE)))
+        self.aux = np.empty((len(self.steps), n, len(AUX)))
+        self._pos = {int(k): i for i, k in enumerate(self.steps)}
+
+    def wanted(self, first: int, count: int) -> tuple[np.ndarray, np.ndarray]:
+        """Offsets within ``first .. first + count - 1`` that are recorded, and their slots."""
+        ks = [k for k in range(first, first + count) if k in self._pos]
+        return np.array(ks, dtype=int) - first, np.array([self._pos[k] for k in ks], dtype=int)
 
 
-def _integrate_casadi(team, sc, X0, plan_jets, nominal, n_steps, h):
+def _integrate_numpy(team, sc, X0, plan_jets, nominal, n_steps, h):
+    rate = _numpy_rate(team, sc)
+    rec = _Recorder(n_steps, sc.record_every, team.n)
+    X = X0
+    for k in range(n_steps + 1):
+        k1, aux = rate(X, plan_jets[2 * k], nominal[2 * k])
+        if k in rec._pos:
+            rec.X[rec._pos[k]], rec.aux[rec._pos[k]] = X, aux
+        if k == n_steps:
+            break
+        k2, _ = rate(X + h / 2 * k1, plan_jets[2 * k + 1], nominal[2 * k + 1])
+        k3, _ = rate(X + h / 2 * k2, plan_jets[2 * k + 1], nominal[2 * k + 1])
+        k4, _ = rate(X + h * k3, plan_jets[2 * k + 2], nominal[2 * k + 2])
+        X = X + h / 6 * (k1 + 2 * k2 + 2 * k3 + k4)
+    return rec
+
+
+def _record_block(step, m: int):
+    """``m`` RK4 steps as one Function returning the final state and the first step's aux."""
+    import casadi as ca
+
+    if m == 1:
+        return step
+    acc = step.mapaccum(f"rk4_{m}_steps", m)
+    args = [ca.MX.sym(f"a{i}", acc.size_in(i)) for i in range(acc.n_in())]
+    Xs, auxs = acc(*args)
+    n = step.size_in(0)[1]
+    return ca.Function(f"rk4_block_{m}", args, [Xs[:, -n:], auxs[:, :n]])
+
+
+def _integrate_casadi(team, sc, X0, plan_jets, nominal, n_steps, h, compiled: bool | None):
+    """Run the horizon in calls of about CHUNK steps, recording every ``record_every``-th.
+
+    Inputs and outputs go through CasADi buffers: a NumPy ``(n, 8)`` C-ordered array is
+    CasADi's ``(8, n)`` column-major matrix, so nothing is converted element by element.
+    """
+    from flatsim import compiled as cc
+
     f = casadi_rate(team, sc)
     step = rk4_step_function(f, h)
     n = team.n
-    accumulators: dict = {}
+    every = sc.record_every
+    n_blocks, tail = divmod(n_steps, every)
+    per_call = max(1, CHUNK // every)
+    block = _record_block(step, every)
+    calls = [(b0, min(per_call, n_blocks - b0)) for b0 in range(0, n_blocks, per_call)]
+    functions = {("blocks", b): block.mapaccum(f"blocks_{b}", b) for b in sorted({b for _, b in calls})}
+    if tail:
+        functions[("tail", tail)] = _record_block(step, tail)
+    functions[("rate", 0)] = f
+    runners = dict(zip(functions, cc.maybe_compile(list(functions.values()), compiled), strict=True))
+    plan = np.ascontiguousarray(plan_jets.reshape(len(plan_jets), 8))  # rows F..F''' row-major
 
-    def stack(a: np.ndarray) -> np.ndarray:  # (M, r, c) -> (r, c * M), blocks side by side
-        return a.transpose(1, 0, 2).reshape(a.shape[1], -1)
+    rec = _Recorder(n_steps, every, n)
+    X = np.ascontiguousarray(X0)
+    rec.X[0] = X
 
-    hist = np.empty((n_steps + 1, n, len(STATE)))
-    aux_hist = np.empty((n_steps + 1, n, len(AUX)))
-    hist[0] = X0
-    for k0 in range(0, n_steps, CHUNK):
-        m = min(CHUNK, n_steps - k0)
-        if m not in accumulators:
-            accumulators[m] = step.mapaccum("rk4_steps", m)
-        j = slice(2 * k0, 2 * (k0 + m) + 1)
-        P, N = plan_jets[j], nominal[j]
-        Xs, auxs = accumulators[m](
-            hist[k0], stack(P[0:-1:2]), stack(P[1::2]), stack(P[2::2]),
-            stack(N[0:-1:2]), stack(N[1::2]), stack(N[2::2]),
-        )
-        hist[k0 + 1 : k0 + m + 1] = np.array(Xs).reshape(n, m, len(STATE)).transpose(1, 0, 2)
-        aux_hist[k0 : k0 + m] = np.array(auxs).reshape(n, m, len(AUX)).transpose(1, 0, 2)
-    aux_hist[-1] = np.array(f(hist[-1], plan_jets[-1], nominal[-1])[1])
-    return hist, aux_hist
+    def evaluate(fn, k0: int, m: int, count: int):
+        """``fn`` over ``m`` steps from step ``k0``; returns (X (count, n, 8), aux (count, n, 4))."""
+        stage = [plan[2 * k0 : 2 * (k0 + m) : 2], plan[2 * k0 + 1 : 2 * (k0 + m) : 2],
+                 plan[2 * k0 + 2 : 2 * (k0 + m) + 1 : 2], nominal[2 * k0 : 2 * (k0 + m) : 2],
+                 nominal[2 * k0 + 1 : 2 * (k0 + m) : 2], nominal[2 * k0 + 2 : 2 * (k0 + m) + 1 : 2]]
+        ins = [X, *[np.ascontiguousarray(a) for a in stage]]
+        outs = [np.empty((count, n, len(STATE))), np.empty((count, n, len(AUX)))]
+        buf, trigger = fn.buffer()
+        for i, a in enumerate(ins):
+            buf.set_arg(i, memoryview(a))
+        for i, a in enumerate(outs):
+            buf.set_res(i, memoryview(a))
+        trigger()
+        return outs
+
+    slot = 1
+    for b0, b in calls:
+        Xs, auxs = evaluate(runners[("blocks", b)], b0 * every, b * every, b)
+        rec.X[slot : slot + b] = Xs
+        rec.aux[slot - 1 : slot - 1 + b] = auxs
+        slot += b
+        X = np.ascontiguousarray(Xs[-1])
+    if tail:
+        Xs, auxs = evaluate(runners[("tail", tail)], n_blocks * every, tail, 1)
+        rec.X[slot], rec.aux[slot - 1] = Xs[0], auxs[0]
+        X = np.ascontiguousarray(Xs[0])
+    rate = runners[("rate", 0)]
+    rec.aux[-1] = np.array(rate(X.T, plan[-1], nominal[-1].T)[1]).T
+    return rec
 
 
-def run(scenario: Scenario | str, backend: str = "casadi") -> Result:
+def run(scenario: Scenario | str, backend: str = "casadi", compiled: bool | None = None) -> Result:
     """Simulate every controller of ``scenario`` and compute its metrics.
 
     Parameters
@@ -302,8 +433,11 @@ def run(scenario: Scenario | str, backend: str = "casadi") -> Result:
         A scenario, or a name/path for :func:`flatsim.scenarios.load`.
     backend : {"casadi", "numpy"}
         ``casadi`` builds the closed-loop RK4 step from the generated CasADi functions and
-        runs the whole horizon in one ``mapaccum`` call; ``numpy`` steps the same laws over
-        NumPy arrays in Python (slower; the reference implementation).
+        runs the horizon in ``mapaccum`` chunks, compiled to C when a compiler is available;
+        ``numpy`` steps the same laws over NumPy arrays in Python (slower; the reference).
+    compiled : bool or None
+        With ``casadi``: force (True) or forbid (False) C compilation; ``None`` compiles
+        when a C compiler is found, else runs CasADi's virtual machine.
     """
     sc = load_scenario(scenario) if isinstance(scenario, str) else scenario
     if backend not in BACKENDS:
@@ -317,15 +451,15 @@ def run(scenario: Scenario | str, backend: str = "casadi") -> Result:
     nominal = open_loop_signals(team, plan, half, sc.params)
     X0 = initial_state(team)
     # bumpless PID start: derivative-filter states equal the initial body-frame errors
-    rate0 = _numpy_rate(team, sc)
-    aux0 = rate0(X0, plan_jets[0], nominal[0])[1]
+    aux0 = _numpy_rate(team, sc)(X0, plan_jets[0], nominal[0])[1]
     e0 = control.body_errors(NumpyBackend(), [X0[:, 0], X0[:, 1], X0[:, 2]], [aux0[:, 2], aux0[:, 3]])
     is_pid = team.kind == KIND_PID
     X0[is_pid, 6], X0[is_pid, 7] = e0[0][is_pid], e0[1][is_pid]
-    integrate = _integrate_casadi if backend == "casadi" else _integrate_numpy
-    hist, aux_hist = integrate(team, sc, X0, plan_jets, nominal, n_steps, h)
-    time = np.linspace(0.0, sc.duration, n_steps + 1)
-    return _collect(sc, team, plan, time, hist, aux_hist)
+    if backend == "casadi":
+        rec = _integrate_casadi(team, sc, X0, plan_jets, nominal, n_steps, h, compiled)
+    else:
+        rec = _integrate_numpy(team, sc, X0, plan_jets, nominal, n_steps, h)
+    return _collect(sc, team, plan, rec.steps * h, rec.X, rec.aux)
 
 
 def _collect(sc: Scenario, team: Team, plan: FlatTrajectory, time, hist, aux) -> Result:

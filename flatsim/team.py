@@ -1,7 +1,9 @@
 """A team as one batch of robots: every controller variant of a scenario side by side.
 
 Robots are ordered by level in the leader-follower tree (leaders first), so each level's
-parents come earlier in the batch; ``parent`` holds batch indices (-1 for leaders).
+parents come earlier in the batch, and within a level robots that others follow come
+first; ``parent`` holds batch indices (-1 for leaders). ``groups`` are the contiguous runs
+of one level and one "has followers" flag: the closed loop is evaluated group by group.
 """
 
 from __future__ import annotations
@@ -17,6 +19,15 @@ _KINDS = {"open_loop": KIND_OPEN_LOOP, "flatness": KIND_FLATNESS, "pid": KIND_PI
 
 
 @dataclass(frozen=True)
+class Group:
+    """A contiguous run of robots on one tree level; ``has_children``: someone follows them."""
+
+    robots: slice
+    level: int
+    has_children: bool
+
+
+@dataclass(frozen=True)
 class Team:
     """Per-robot arrays of a batch (length ``n``), ordered by tree level."""
 
@@ -24,7 +35,7 @@ class Team:
     variant: tuple[str, ...]
     kind: np.ndarray
     parent: np.ndarray
-    level_slices: tuple[slice, ...]
+    groups: tuple[Group, ...]
     l_phi: np.ndarray
     flat_gains: np.ndarray
     pid_gains: np.ndarray
@@ -34,6 +45,16 @@ class Team:
     @property
     def n(self) -> int:
         return len(self.robot)
+
+    def param_matrix(self) -> np.ndarray:
+        """``(n, 16)`` per-robot rows of ``flatsim.simulate.PARAMS``: kind masks, gains, ``l, phi``."""
+        masks = np.column_stack([(self.kind == k).astype(float) for k in (KIND_OPEN_LOOP, KIND_FLATNESS, KIND_PID)])
+        return np.column_stack([masks, self.flat_gains, self.pid_gains, self.printed, self.l_phi])
+
+    @property
+    def open_loop(self) -> np.ndarray:
+        """Batch indices of the open-loop robots (they take precomputed nominal signals)."""
+        return np.flatnonzero(self.kind == KIND_OPEN_LOOP)
 
     def index(self, variant: str, robot: str) -> int:
         for i, (v, r) in enumerate(zip(self.variant, self.robot, strict=True)):
@@ -51,12 +72,14 @@ def build_team(scenario: Scenario) -> Team:
         parent_of[f.name] = f.parent
     by_name = {f.name: f for f in scenario.followers}
     names = ["leader", *[f.name for f in scenario.followers]]
+    has_children = {name: any(f.parent == name for f in scenario.followers) for name in names}
     rows = []
     for level in range(max(depth.values()) + 1):
-        for variant in scenario.controllers:
-            for name in names:
-                if depth[name] == level:
-                    rows.append((level, variant, name))
+        for parents_first in (True, False):  # within a level: robots with followers first
+            for variant in scenario.controllers:
+                for name in names:
+                    if depth[name] == level and has_children[name] == parents_first:
+                        rows.append((level, variant, name))
     position = {(v, n): i for i, (_, v, n) in enumerate(rows)}
     kind, parent, l_phi, fg, pg, printed, start = [], [], [], [], [], [], []
     for _, variant, name in rows:
@@ -78,17 +101,19 @@ def build_team(scenario: Scenario) -> Team:
         fg.append([gains.get(g, 0.0) for g in ("rho0_x", "rho1_x", "rho0_y", "rho1_y")])
         pg.append([pid.get(g, 0.0) for g in PID_GAINS])
         printed.append(1.0 if variant == "pid_as_printed" else 0.0)
-    levels = [lv for lv, _, _ in rows]
-    slices = []
-    for level in sorted(set(levels)):
-        members = [i for i, lv in enumerate(levels) if lv == level]
-        slices.append(slice(members[0], members[-1] + 1))
+    keys = [(lv, has_children[name]) for lv, _, name in rows]
+    groups = []
+    for i, key in enumerate(keys):
+        if i == 0 or key != keys[i - 1]:
+            groups.append([i, i + 1, key[0], key[1]])
+        else:
+            groups[-1][1] = i + 1
     return Team(
         robot=tuple(n for _, _, n in rows),
         variant=tuple(v for _, v, _ in rows),
         kind=np.array(kind),
         parent=np.array(parent),
-        level_slices=tuple(slices),
+        groups=tuple(Group(slice(a, b), lv, ch) for a, b, lv, ch in groups),
         l_phi=np.array(l_phi, dtype=float),
         flat_gains=np.array(fg, dtype=float),
         pid_gains=np.array(pg, dtype=float),

@@ -14,6 +14,8 @@ from importlib import resources
 from pathlib import Path
 from typing import Any
 
+import numpy as np
+
 from flatsim.params import RobotParams
 
 CONTROLLERS = ("open_loop", "pid_as_printed", "pid", "flatness")
@@ -70,6 +72,15 @@ class Scenario:
     epsilon: float = 0.01
     pid_filter: float = 100.0
     source: str = ""
+    record_dt: float | None = None
+    safety_radius: float = 0.2
+
+    @property
+    def record_every(self) -> int:
+        """Integration steps between recorded samples (``record_dt / dt``, at least 1)."""
+        if self.record_dt is None:
+            return 1
+        return max(1, int(round(self.record_dt / self.dt)))
 
 
 def available() -> list[str]:
@@ -177,6 +188,8 @@ def from_mapping(data: dict, source: str = "<mapping>") -> Scenario:
     dt = top.get("dt", "positive", default=0.001)
     if dt > duration:
         raise ScenarioError(f"scenario.dt: must not exceed duration ({duration}), got {dt}")
+    record_dt = top.get("record_dt", "positive", default=None)
+    safety_radius = top.get("safety_radius", "positive", default=0.2)
     controllers = top.get("controllers", "strlist", default=CONTROLLERS)
     for i, c in enumerate(controllers):
         if c not in CONTROLLERS:
@@ -214,6 +227,10 @@ def from_mapping(data: dict, source: str = "<mapping>") -> Scenario:
     cf.done()
 
     raw = top.get("followers", "any", default=[])
+    if "formation" in data:
+        if raw:
+            raise ScenarioError("scenario.formation: give either [formation] or [[followers]], not both")
+        raw = _expand_formation(top.get("formation", "any"), leader.start)
     if not isinstance(raw, list):
         raise ScenarioError("scenario.followers: expected an array of tables ([[followers]])")
     needs_flat = "flatness" in controllers
@@ -237,7 +254,7 @@ def from_mapping(data: dict, source: str = "<mapping>") -> Scenario:
     _check_names(followers)
     top.done()
     return Scenario(name, duration, dt, tuple(controllers), params, leader, tuple(followers),
-                    epsilon, pid_filter, source)
+                    epsilon, pid_filter, source, record_dt, safety_radius)
 
 
 def _check_names(followers: list[Follower]) -> None:
@@ -250,3 +267,99 @@ def _check_names(followers: list[Follower]) -> None:
                 f"scenario.followers[{i}].parent: {f.parent!r} is not the leader or an earlier follower"
             )
         names.append(f.name)
+
+
+#: follower gains used by :func:`formation` unless overridden (follower 1 of section 5.2.2)
+DEFAULT_FLATNESS = {"rho0_x": 3.0, "rho1_x": 2.0, "rho0_y": 8.0, "rho1_y": 5.0}
+DEFAULT_PID = {"kp_x": 5.028, "ki_x": 0.197, "kd_x": -0.217, "kp_y": 10.0, "ki_y": 0.2, "kd_y": 1.0}
+
+
+def _expand_formation(data: Any, leader_start: tuple[float, float, float]) -> list[dict]:
+    """``[formation]`` table -> follower tables (names follower1..N, starts in formation)."""
+    from flatsim import formations as fm
+
+    f = _Fields(data, "scenario.formation")
+    n = f.get("n_followers", "number", required=True)
+    if n != int(n) or n < 1:
+        raise ScenarioError(f"scenario.formation.n_followers: must be a whole number >= 1, got {n}")
+    n = int(n)
+    shape = f.get("shape", "any", default="wedge")
+    spacing = f.get("spacing", "positive", default=0.5)
+    topology = f.get("topology", "any", default="leader")
+    l_phi = f.get("l_phi", "any", default=None)
+    flat = f.get("flatness", "any", default=DEFAULT_FLATNESS)
+    pid = f.get("pid", "any", default=DEFAULT_PID)
+    f.done()
+    try:
+        par = fm.parents(topology, n) if isinstance(topology, str) else [int(p) for p in topology]
+        if len(par) != n:
+            raise ValueError(f"topology: expected {n} parents, got {len(par)}")
+        fm.check_parents(par)
+        if l_phi is not None:
+            lp = np.asarray(l_phi, dtype=float)
+            if lp.shape != (n, 2):
+                raise ValueError(f"l_phi: expected {n} pairs [l, phi], got shape {lp.shape}")
+            offsets = fm.l_phi_to_offsets(lp, par)
+        else:
+            offsets = (fm.shape_offsets(shape, n, spacing) if isinstance(shape, str)
+                       else np.asarray(shape, dtype=float))
+            if offsets.shape != (n, 2):
+                raise ValueError(f"shape: expected {n} body-frame offsets [forward, left], got shape {offsets.shape}")
+            lp = fm.offsets_to_l_phi(offsets, par)
+    except (ValueError, TypeError) as exc:
+        raise ScenarioError(f"scenario.formation.{exc}") from None
+    starts = fm.world_poses(offsets, leader_start)
+    names = ["leader", *[f"follower{i}" for i in range(1, n + 1)]]
+    return [
+        {"name": names[i], "l": float(lp[i - 1, 0]), "phi": float(lp[i - 1, 1]),
+         "start": [float(v) for v in starts[i - 1]], "parent": names[par[i - 1]], "flatness": flat, "pid": pid}
+        for i in range(1, n + 1)
+    ]
+
+
+def formation(
+    n_followers: int,
+    shape: str | list = "wedge",
+    spacing: float = 0.5,
+    topology: str | list = "leader",
+    controller: str | list = "flatness",
+    **overrides: Any,
+) -> Scenario:
+    """A scenario of ``n_followers`` in a formation behind the thesis leader.
+
+    Parameters
+    ----------
+    n_followers : int
+        Number of followers, named ``follower1`` ... ``followerN``.
+    shape : {"line", "column", "wedge", "circle", "grid"} or array (n, 2)
+        Named shape, or explicit body-frame offsets ``[forward, left]`` from the leader.
+    spacing : float
+        Distance between neighbours, m.
+    topology : {"leader", "chain", "tree"} or list of int
+        Which robot each follower references (0 = leader, k = follower k).
+    controller : str or list of str
+        Follower controller(s) to simulate.
+    **overrides
+        Top-level scenario fields (``duration``, ``dt``, ``record_dt``, ``name``, ``params``,
+        ``leader``, ``control``, ``safety_radius``) or formation fields (``l_phi``,
+        ``flatness``, ``pid``).
+
+    Robots start at rest in formation around the leader's Table 4 start.
+    """
+    formation_keys = {"l_phi", "flatness", "pid"}
+    top_keys = {"duration", "dt", "record_dt", "name", "params", "leader", "control", "safety_radius"}
+    for key in overrides:
+        if key not in formation_keys | top_keys:
+            allowed = sorted(formation_keys | top_keys)
+            raise ScenarioError(f"formation: unknown override {key!r} (expected one of {allowed})")
+    base = tomllib.loads(resources.files(__name__).joinpath("thesis.toml").read_text())
+    base.pop("followers")
+    base["name"] = f"formation-{shape if isinstance(shape, str) else 'custom'}-{n_followers}"
+    base["controllers"] = [controller] if isinstance(controller, str) else list(controller)
+    base["formation"] = {"n_followers": n_followers, "shape": shape, "spacing": spacing, "topology": topology}
+    for key, value in overrides.items():
+        if key in formation_keys:
+            base["formation"][key] = value
+        else:
+            base[key] = value
+    return from_mapping(base, source="formation()")
