@@ -1482,7 +1482,8 @@ def claim_converges() -> ClaimResult:
             settle = (f"within 2 % of the initial error after {snum(st)} s" if st is not None
                       else "not within 2 % of the initial error by t = 15 s")
             texts.append(f"{rob} {err.split('_')[0]}: initial {snum(e['initial'])}, final {snum(e['final'])}, {settle}")
-    return ClaimResult(_claim("converges"), "reproduced" if ok else "not reproduced", "; ".join(texts) + ".")
+    return ClaimResult(_claim("converges"), "reproduced" if ok else "not reproduced",
+                       "Flatness controller, errors as measured minus reference: " + "; ".join(texts) + ".")
 
 
 def claim_table6() -> ClaimResult:
