@@ -6,6 +6,7 @@ simulate   run a scenario, write metrics.json, timeseries.npz, figures, formatio
 animate    animate a result folder into a GIF (or MP4 with ffmpeg)
 scenarios  list the shipped scenarios
 check      compare the generated NumPy and CasADi maps on random inputs
+sweep      run a sweep (grid or seeded random) of a scenario: table, plots, summary
 """
 
 from __future__ import annotations
@@ -94,6 +95,12 @@ def _check(args) -> int:
     return 0
 
 
+def _sweep(args) -> int:
+    from flatsim import sweep
+
+    return sweep.cli(args)
+
+
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(prog="python -m flatsim", description="flatness-based team simulation")
     sub = parser.add_subparsers(dest="command", required=True)
@@ -116,6 +123,16 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--samples", type=int, default=50)
     p.add_argument("--seed", type=int, default=0)
     p.set_defaults(func=_check)
+    p = sub.add_parser("sweep", help="run a sweep: in process, on --workers N processes or on --dask ADDRESS|local")
+    p.add_argument("sweep_file", help="sweep TOML file, or the name of a shipped sweep")
+    p.add_argument("--out", required=True, help="output folder (re-running it resumes finished chunks)")
+    p.add_argument("--workers", type=int, default=0, help="local worker processes (default: in process)")
+    p.add_argument("--dask", default=None, metavar="ADDRESS", help="dask.distributed scheduler, or 'local'")
+    p.add_argument("--chunk-size", type=int, default=None, help="runs per chunk (default: from the sweep file)")
+    p.add_argument("--max-chunks", type=int, default=None, help="stop after this many new chunks (resume later)")
+    p.add_argument("--report", default=None, help="also write the Markdown summary here, figures beside it")
+    p.add_argument("--no-progress", action="store_true", help="no progress bar on stderr")
+    p.set_defaults(func=_sweep)
     args = parser.parse_args(argv)
     from flatsim.scenarios import ScenarioError
 
