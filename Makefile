@@ -6,13 +6,14 @@ RUNTIME := $(VENV)/.runtime-installed
 DEV := $(VENV)/.dev-installed
 BENCHENV := $(VENV)/.bench-installed
 
-.PHONY: help simulate test derive check-generated bench lint clean
+.PHONY: help simulate test derive check-generated bench robustness lint clean
 
 help:
 	@echo "make simulate   set up .venv, run the thesis scenario into results/"
 	@echo "make test       set up .venv with test tools, run lint, the regeneration check and all tests"
 	@echo "make derive     re-derive the model with SymPy and rewrite generated/"
 	@echo "make bench      benchmarks into bench/results.json and bench/BENCH.md"
+	@echo "make robustness the robustness sweep into results/robustness, report docs/ROBUSTNESS.md"
 
 $(PY):
 	$(PYTHON) -m venv $(VENV)
@@ -48,6 +49,14 @@ $(BENCHENV): pyproject.toml | $(PY)
 
 bench: $(BENCHENV)
 	$(PY) -m flatsim.bench --out bench
+
+ROBUSTENV := $(VENV)/.robustness-installed
+$(ROBUSTENV): pyproject.toml | $(PY)
+	$(PY) -m pip install -q -e '.[parquet]'
+	touch $(RUNTIME) $@
+
+robustness: $(ROBUSTENV)
+	$(PY) -m flatsim sweep robustness --out results/robustness --workers 2 --report docs/ROBUSTNESS.md
 
 clean:
 	rm -rf $(VENV) results build *.egg-info
