@@ -38,6 +38,18 @@ class NumpyBackend:
         return np.full(n, value, dtype=float)
 
     @staticmethod
+    def full_like(c: Column, value) -> Column:
+        return np.full(np.shape(c), value, dtype=float)
+
+    clip = staticmethod(np.clip)
+    tanh = staticmethod(np.tanh)
+
+    @staticmethod
+    def positive(c: Column) -> Column:
+        """1.0 where ``c > 0``, else 0.0."""
+        return (np.asarray(c) > 0).astype(float)
+
+    @staticmethod
     def concat(parts: list) -> Column:
         return parts[0] if len(parts) == 1 else np.concatenate(parts)
 
@@ -87,6 +99,19 @@ class CasadiBackend:
 
     def zeros_like(self, c):
         return self.ca.SX.zeros(self._col(c).shape)
+
+    def full_like(self, c, value):
+        return self.ca.repmat(self.ca.SX(value), *self._col(c).shape)
+
+    def clip(self, c, lo: float, hi: float):
+        return self.ca.fmin(self.ca.fmax(c, lo), hi)
+
+    def tanh(self, c):
+        return self.ca.tanh(c)
+
+    def positive(self, c):
+        """1 where ``c > 0``, else 0."""
+        return c > 0
 
     def gather(self, c, index: np.ndarray):
         return self._col(c)[[int(i) for i in index], :]

@@ -45,6 +45,16 @@ def summary(time: np.ndarray, error: np.ndarray, settle: bool = True) -> dict:
     return out
 
 
+def torque_summary(time: np.ndarray, torque: np.ndarray, limit: float | None) -> dict:
+    """Peak commanded wheel torque and, under a limit, the time spent saturated (s)."""
+    peak = np.max(np.abs(torque), axis=1)
+    out = {"max_abs": float(peak.max()), "saturated_time": 0.0}
+    if limit is not None and len(time) > 1:
+        dt = np.diff(time)
+        out["saturated_time"] = float(np.sum(dt[peak[:-1] >= limit * (1 - 1e-12)]))
+    return out
+
+
 def formation_errors(leader_pose: np.ndarray, follower_xy: np.ndarray, l_phi) -> tuple[np.ndarray, np.ndarray]:
     """Distance and bearing errors ``(n,)`` of a follower to its leader (eq 27)."""
     measured = model.formation_measure(leader_pose, follower_xy)
@@ -68,6 +78,8 @@ def team_metrics(result) -> dict:
                 dist, bear = formation_errors(states[parents[robot]][:, :3], st[:, :2], geometry[robot])
                 entry["distance_error"] = summary(t, dist)
                 entry["bearing_error"] = summary(t, bear)
+            if result.torques:
+                entry["torque"] = torque_summary(t, result.torques[variant][robot], sc.perturbations.torque_limit)
             robots[robot] = entry
         out["controllers"][variant] = robots
     out["team"] = {variant: team_summary(result, variant) for variant in sc.controllers}

@@ -24,7 +24,9 @@ from flatsim.scenarios import load as load_scenario
 from flatsim.team import KIND_FLATNESS, KIND_OPEN_LOOP, KIND_PID, Team, build_team
 
 #: closed-loop state of each robot
-STATE = ("x", "y", "theta", "v", "int_x", "int_y", "filt_x", "filt_y")
+#: (``v, omega`` are the robot's on the torque plant; on the kinematic plant the applied
+#: speed is algebraic and ``v_c``, the flatness compensator of eq 37, is the speed)
+STATE = ("x", "y", "theta", "v", "omega", "v_c", "int_x", "int_y", "filt_x", "filt_y")
 #: speed below which a reference is treated as at rest
 REST_SPEED = 1e-9
 
@@ -37,7 +39,9 @@ class Result:
     ``[x, y, theta, v]`` (``v`` the applied speed); for convenience ``states[robot]`` is the
     same for the primary controller (``flatness`` when simulated, else the last one).
     ``references[controller][robot]`` ``(n_steps, 2)`` the reference position each robot
-    tracked; ``metrics`` the JSON-ready metrics of :mod:`flatsim.metrics`.
+    tracked; ``inputs`` the applied ``[v, omega]``; on the torque plant ``torques`` the
+    commanded (saturated) wheel torques; ``metrics`` the JSON-ready metrics of
+    :mod:`flatsim.metrics`.
     """
 
     scenario: Scenario
@@ -47,6 +51,7 @@ class Result:
     inputs: dict
     plan: FlatTrajectory
     metrics: dict = field(default_factory=dict)
+    torques: dict = field(default_factory=dict)
 
     @property
     def primary(self) -> str:
@@ -136,38 +141,107 @@ PARAMS = ("m_ol", "m_fl", "m_pid", "rho0_x", "rho1_x", "rho0_y", "rho1_y",
 BROADCAST = 13
 
 
-def robot_rates(B, X: list, ref: list, lead_speed, lead_rate, nominal: list, P: list, eps, n_filter,
-                laws: frozenset):
+@dataclass(frozen=True)
+class Plant:
+    """What the robots are: the unicycle of eq 9 (``kinematic``) or the torque model of
+    eqs 22-24 (``torque``), with its perturbations. Built by :func:`plant_for`."""
+
+    kind: str
+    nominal: tuple[float, ...]
+    actual: tuple[float, ...]
+    inner_gains: tuple[float, float]
+    torque_limit: float | None
+    wheel_speed_limit: float | None
+    viscous: float
+    coulomb: float
+
+
+def plant_for(sc: Scenario) -> Plant:
+    """The plant of a scenario: nominal parameters for the controllers, perturbed for the robot."""
+    pert = sc.perturbations
+    nominal = tuple(float(v) for v in sc.params.as_array())
+    actual = tuple(v * f for v, f in zip(nominal, pert.mismatch, strict=True))
+    return Plant(sc.plant, nominal, actual, sc.inner_gains, pert.torque_limit, pert.wheel_speed_limit,
+                 pert.viscous, pert.coulomb)
+
+
+#: speed scale of the smooth sign in Coulomb friction, rad/s
+COULOMB_SMOOTHING = 0.01
+
+
+def wheel_torques(B, plant: Plant, state: list, command: list, exo: list) -> list:
+    """Torques reaching the wheels: saturated, cut at the speed limit, disturbed, minus friction."""
+    tau = list(command)
+    if plant.torque_limit is not None:
+        tau = [B.clip(t, -plant.torque_limit, plant.torque_limit) for t in tau]
+    rates = None
+    if plant.wheel_speed_limit is not None or plant.viscous or plant.coulomb:
+        n = len(plant.actual)
+        rates = B.call("wheel_speeds", state[3:5], [B.full_like(state[0], plant.actual[k]) for k in range(n)])
+    if plant.wheel_speed_limit is not None:
+        # a motor at its speed limit delivers no torque that would push it faster
+        tau = [t * (1 - B.positive(abs(w) - plant.wheel_speed_limit) * B.positive(t * w))
+               for t, w in zip(tau, rates, strict=True)]
+    tau = [t + d for t, d in zip(tau, exo[:2], strict=True)]
+    if plant.viscous or plant.coulomb:
+        tau = [t - plant.viscous * w - plant.coulomb * B.tanh(w / COULOMB_SMOOTHING)
+               for t, w in zip(tau, rates, strict=True)]
+    return tau
+
+
+def robot_rates(B, X: list, ref: list, lead_speed, lead_rate, nominal: list, exo: list, P: list, eps, n_filter,
+                laws: frozenset, plant: Plant):
     """Closed-loop rates of a set of robots with known references (columns, any backend).
 
-    ``X`` the eight state columns, ``ref`` rows ``F_ref..F_ref'''``, ``nominal`` the six
-    open-loop signals, ``P`` the columns of :data:`PARAMS`; the kind masks blend the laws
-    in ``laws`` (only those are built). Returns ``(rates[8], aux[4], broadcast[13])``.
+    ``X`` the state columns (:data:`STATE`), ``ref`` rows ``F_ref..F_ref'''``, ``nominal``
+    the six open-loop signals, ``exo`` the six exogenous columns (wheel disturbance
+    torques, then the noise on ``x, y, theta, v`` that the controller measures), ``P`` the
+    columns of :data:`PARAMS`; the kind masks blend the laws in ``laws`` (only those are
+    built). On the torque plant the laws' speed and yaw-rate commands go through an inner
+    loop ``v_dot = u_bar + k_v (v_cmd - v)``, ``omega_dot = omega_dot_ff + k_omega
+    (omega_cmd - omega)`` and the controller's nominal inverse dynamics (eq 19).
+    Returns ``(rates, aux[6], broadcast[13])``.
     """
     m_ol, m_fl, m_pid = P[0], P[1], P[2]
-    pose, v_state = X[:3], X[3]
+    pose = [X[0] + exo[2], X[1] + exo[3], X[2] + exo[4]]  # what the controller measures
+    v_c = X[5]
     zero = B.zeros_like(X[0])
-    v_app, omega, u_bar, u_bar_dot, omega_dot = zero, zero, zero, zero, zero
+    v_cmd, omega, u_bar, u_bar_dot, omega_dot = zero, zero, zero, zero, zero
     d_int, d_filt = [zero, zero], [zero, zero]
     rx, ry = ref[0][0], ref[0][1]
     if "flatness" in laws:
-        fo = control.flatness_law(B, pose, v_state, ref, P[3:7], eps)
-        v_app, omega, u_bar = m_fl * v_state, m_fl * fo.omega, m_fl * fo.u_bar
+        fo = control.flatness_law(B, pose, v_c, ref, P[3:7], eps)
+        v_cmd, omega, u_bar = m_fl * v_c, m_fl * fo.omega, m_fl * fo.u_bar
         u_bar_dot, omega_dot = m_fl * fo.u_bar_dot, m_fl * fo.omega_dot
     if "pid" in laws:
-        po = control.pid_law(B, pose, ref, lead_speed, lead_rate, X[4:6], X[6:8], P[7:13], n_filter, P[13])
-        v_app, omega = v_app + m_pid * po.v, omega + m_pid * po.omega
+        po = control.pid_law(B, pose, ref, lead_speed, lead_rate, X[6:8], X[8:10], P[7:13], n_filter, P[13])
+        v_cmd, omega = v_cmd + m_pid * po.v, omega + m_pid * po.omega
         d_int = [m_pid * e for e in po.integral_dot]
         d_filt = [m_pid * e for e in po.filter_dot]
     if "open_loop" in laws:
         nv, nw, nu, nwd, nrx, nry = nominal
-        v_app, omega, u_bar = v_app + m_ol * nv, omega + m_ol * nw, u_bar + m_ol * nu
+        v_cmd, omega, u_bar = v_cmd + m_ol * nv, omega + m_ol * nw, u_bar + m_ol * nu
         omega_dot = omega_dot + m_ol * nwd
         rx, ry = m_ol * nrx + (1 - m_ol) * rx, m_ol * nry + (1 - m_ol) * ry
-    rows, head = control.broadcast(B, pose, v_app, u_bar, omega, u_bar_dot, omega_dot)
-    c, s = B.cos(pose[2]), B.sin(pose[2])
-    rates = [v_app * c, v_app * s, omega, m_fl * u_bar, *d_int, *d_filt]
-    return rates, [v_app, omega, rx, ry], [*rows[0], *rows[1], *rows[2], *rows[3], *head, v_app]
+    rows, head = control.broadcast(B, pose, v_cmd, u_bar, omega, u_bar_dot, omega_dot)
+    controller_rates = [m_fl * u_bar, *d_int, *d_filt]
+    if plant.kind == "kinematic":
+        c, s = B.cos(X[2]), B.sin(X[2])
+        rates = [v_cmd * c, v_cmd * s, omega, zero, zero, *controller_rates]
+        aux = [v_cmd, omega, rx, ry, zero, zero]
+    else:
+        k_v, k_w = plant.inner_gains
+        v_m, w_m = X[3] + exo[5], X[4]
+        accel = [u_bar + k_v * (v_cmd - v_m), omega_dot + k_w * (omega - w_m)]
+        params = [B.full_like(X[0], v) for v in plant.nominal]
+        command = B.call("inverse_dynamics", [*pose, v_m, w_m], accel, params)
+        tau = wheel_torques(B, plant, X[:5], command, exo)
+        actual = [B.full_like(X[0], v) for v in plant.actual]
+        rates = [*B.call("dynamics", X[:5], tau, actual), *controller_rates]
+        applied = [B.clip(t, -plant.torque_limit, plant.torque_limit) for t in command] \
+            if plant.torque_limit is not None else command
+        aux = [X[3], X[4], rx, ry, *applied]
+    return rates, aux, [*rows[0], *rows[1], *rows[2], *rows[3], *head, v_cmd]
 
 
 def _laws(kinds) -> frozenset:
@@ -181,13 +255,14 @@ def follower_reference(B, parent_bc: list, l, phi):  # noqa: E741 (the dissertat
     return B.call("formation_reference", rows, parent_bc[8:12], [l, phi])
 
 
-def closed_loop_rate(B, team: Team, X: list, plan_rows: list, nominal: list, eps, n_filter):
+def closed_loop_rate(B, team: Team, X: list, plan_rows: list, nominal: list, exo: list, eps, n_filter,
+                     plant: Plant):
     """Rates of the whole team, level by level (columns over robots; NumPy backend).
 
     Leaders track ``plan_rows`` (rows ``F_d..F_d'''``), followers the reference eqs 28-30
     build from their parent's broadcast. ``nominal`` holds the six signal columns of the
-    open-loop robots only (order of ``team.open_loop``).
-    Returns ``(rates[8], aux)`` with ``aux`` columns ``v, omega, rx, ry``.
+    open-loop robots only (order of ``team.open_loop``); ``exo`` the :data:`EXO` columns,
+    one entry per robot or one shared by all. Returns ``(rates, aux)`` (:data:`AUX`).
     """
     n = team.n
     nominal = [B.scatter(c, team.open_loop, n) for c in nominal]
@@ -204,26 +279,74 @@ def closed_loop_rate(B, team: Team, X: list, plan_rows: list, nominal: list, eps
             bc = [B.gather(B.concat([part[k] for part in bc_parts]), team.parent[s]) for k in range(BROADCAST)]
             ref = follower_reference(B, bc, Ps[14], Ps[15])
             lead_speed, lead_rate = bc[12], bc[9]
+        exo_s = [c[s] if len(c) == n else B.full(n_s, c[0]) for c in exo]
         rates, aux, bc_s = robot_rates(
-            B, [c[s] for c in X], ref, lead_speed, lead_rate, [c[s] for c in nominal], Ps,
-            B.full(n_s, eps), B.full(n_s, n_filter), _laws(team.kind[s]),
+            B, [c[s] for c in X], ref, lead_speed, lead_rate, [c[s] for c in nominal], exo_s, Ps,
+            B.full(n_s, eps), B.full(n_s, n_filter), _laws(team.kind[s]), plant,
         )
         rates_parts.append(rates)
         aux_parts.append(aux)
         bc_parts.append(bc_s)
     rates = [B.concat([p[k] for p in rates_parts]) for k in range(len(STATE))]
-    aux = {name: B.concat([p[k] for p in aux_parts]) for k, name in enumerate(("v", "omega", "rx", "ry"))}
+    aux = {name: B.concat([p[k] for p in aux_parts]) for k, name in enumerate(AUX)}
     return rates, aux
 
 
 def initial_state(team: Team) -> np.ndarray:
-    """``(n, 8)``: every robot at rest at its scenario pose, controller states zero."""
+    """``(n, len(STATE))``: every robot at rest at its scenario pose, controller states zero."""
     X0 = np.zeros((team.n, len(STATE)))
     X0[:, :3] = team.start
     return X0
 
 
-AUX = ("v", "omega", "rx", "ry")
+AUX = ("v", "omega", "rx", "ry", "tau_r", "tau_l")
+#: exogenous columns per stage: wheel disturbance torques, measurement noise on x, y, theta, v
+EXO = ("d_r", "d_l", "n_x", "n_y", "n_theta", "n_v")
+#: random draws come in blocks of this many steps, seeded by (seed, block): identical for
+#: every backend and chunking
+NOISE_BLOCK = 500
+
+
+class Exogenous:
+    """Disturbance torques and measurement noise at the RK4 stages of any run of steps."""
+
+    def __init__(self, sc: Scenario, n: int):
+        self.p = sc.perturbations
+        self.h = sc.duration / int(round(sc.duration / sc.dt))
+        self.n = n if self.p.random else 1
+        dist_sd = list(self.p.disturbance) if self.p.disturbance_kind == "random" else [0.0, 0.0]
+        self.scale = np.array([*dist_sd, *self.p.noise_pose, self.p.noise_speed])
+        self._blocks: dict[int, np.ndarray] = {}
+
+    def _draws(self, k0: int, m: int) -> np.ndarray:
+        """Per-step random columns ``(m, n, 6)`` for steps ``k0 .. k0 + m - 1``."""
+        out = np.zeros((m, self.n, 6))
+        if not self.p.random:
+            return out
+        for b in range(k0 // NOISE_BLOCK, (k0 + m - 1) // NOISE_BLOCK + 1):
+            if b not in self._blocks:
+                rng = np.random.default_rng([self.p.seed, b])
+                self._blocks = {b: rng.standard_normal((NOISE_BLOCK, self.n, 6)) * self.scale}
+            lo, hi = max(k0, b * NOISE_BLOCK), min(k0 + m, (b + 1) * NOISE_BLOCK)
+            out[lo - k0 : hi - k0] = self._blocks[b][lo - b * NOISE_BLOCK : hi - b * NOISE_BLOCK]
+        return out
+
+    def stages(self, k0: int, m: int) -> list[np.ndarray]:
+        """Three ``(m, n, 6)`` arrays: the columns at ``t_k``, ``t_k + h/2``, ``t_k + h``."""
+        draws = self._draws(k0, m)
+        t = (k0 + np.arange(m)) * self.h
+        out = []
+        for offset in (0.0, 0.5, 1.0):
+            e = draws.copy()
+            if self.p.disturbance_kind == "constant":
+                e[..., :2] += np.asarray(self.p.disturbance)
+            elif self.p.disturbance_kind == "sinusoid":
+                wave = np.sin(2 * np.pi * self.p.frequency * (t + offset * self.h))
+                e[..., :2] += wave[:, None, None] * np.asarray(self.p.disturbance)
+            out.append(e)
+        return out
+
+
 BACKENDS = ("casadi", "numpy")
 #: steps per ``mapaccum`` call (building one grows faster than linearly with its length)
 CHUNK = 500
@@ -231,12 +354,13 @@ CHUNK = 500
 
 def _numpy_rate(team: Team, sc: Scenario):
     B = NumpyBackend()
+    plant = plant_for(sc)
 
-    def rate(X: np.ndarray, plan_rows: np.ndarray, nominal: np.ndarray):
+    def rate(X: np.ndarray, plan_rows: np.ndarray, nominal: np.ndarray, exo: np.ndarray):
         rows = [[plan_rows[r, 0], plan_rows[r, 1]] for r in range(4)]
         rates, aux = closed_loop_rate(
             B, team, [X[:, i] for i in range(X.shape[1])], rows, [nominal[:, k] for k in range(nominal.shape[1])],
-            sc.epsilon, sc.pid_filter,
+            [exo[:, k] for k in range(exo.shape[1])], sc.epsilon, sc.pid_filter, plant,
         )
         return np.stack(rates, axis=-1), np.stack([aux[k] for k in AUX], axis=-1)
 
@@ -244,33 +368,36 @@ def _numpy_rate(team: Team, sc: Scenario):
 
 
 def casadi_rate(team: Team, sc: Scenario):
-    """The closed-loop rate as a CasADi Function ``(X (8, n), plan (8, 1), nominal (6, n_ol))
-    -> (X' (8, n), aux (4, n))``, robots as columns.
+    """The closed-loop rate as a CasADi Function ``(X (n_state, n), plan (8, 1),
+    nominal (6, n_ol), exo (6, n_exo)) -> (X', aux)``, robots as columns.
 
     One robot's laws are built once as an SX Function (a leader's and a follower's) and
-    mapped over the robots of each level, so the graph and the generated C grow with the
-    number of levels, not of robots.
+    mapped over the robots of each group, so the graph and the generated C grow with the
+    depth of the tree, not with the number of robots.
     """
     import casadi as ca
 
     from flatsim.backend import CasadiBackend
 
     B = CasadiBackend()
+    plant = plant_for(sc)
     laws = _laws(team.kind)
     x = ca.SX.sym("x", len(STATE))
     nom = ca.SX.sym("nominal", 6)
+    exo = ca.SX.sym("exo", len(EXO))
     p = ca.SX.sym("p", len(PARAMS))
-    one = {"eps": ca.SX(sc.epsilon), "n_filter": ca.SX(sc.pid_filter)}
 
     def robot_functions(name: str, source, ref, lead_speed, lead_rate):
         """``{has_children: Function}``: robots nobody follows need no broadcast, and CasADi
         drops what only the broadcast used (the input rates, the reference jerk)."""
         rates, aux, bc = robot_rates(B, [x[i] for i in range(len(STATE))], ref, lead_speed, lead_rate,
-                                     [nom[i] for i in range(6)], [p[i] for i in range(len(PARAMS))],
-                                     one["eps"], one["n_filter"], laws)
+                                     [nom[i] for i in range(6)], [exo[i] for i in range(len(EXO))],
+                                     [p[i] for i in range(len(PARAMS))], ca.SX(sc.epsilon), ca.SX(sc.pid_filter),
+                                     laws, plant)
         outs = [ca.vertcat(*rates), ca.vertcat(*aux)]
-        return {True: ca.Function(f"{name}_parent", [x, source, nom, p], [*outs, ca.vertcat(*bc)]),
-                False: ca.Function(f"{name}_leaf", [x, source, nom, p], outs)}
+        ins = [x, source, nom, exo, p]
+        return {True: ca.Function(f"{name}_parent", ins, [*outs, ca.vertcat(*bc)]),
+                False: ca.Function(f"{name}_leaf", ins, outs)}
 
     plan = ca.SX.sym("plan", 8)
     leader = robot_functions("leader_rates", plan, [[plan[2 * r], plan[2 * r + 1]] for r in range(4)],
@@ -281,9 +408,11 @@ def casadi_rate(team: Team, sc: Scenario):
                                pbc[12], pbc[9])
 
     n, n_ol = team.n, max(1, len(team.open_loop))
+    n_exo = team.n if sc.perturbations.random else 1
     X = ca.MX.sym("X", len(STATE), n)
     PLAN = ca.MX.sym("plan", 8, 1)
     NOM = ca.MX.sym("nominal", 6, n_ol)
+    EX = ca.MX.sym("exo", len(EXO), n_exo)
     nominal = ca.MX.zeros(6, n)
     if len(team.open_loop):
         nominal[:, [int(i) for i in team.open_loop]] = NOM
@@ -296,26 +425,27 @@ def casadi_rate(team: Team, sc: Scenario):
             fn, source = leader[g.has_children], ca.repmat(PLAN, 1, n_s)
         else:
             fn, source = follower[g.has_children], ca.horzcat(*bcs)[:, [int(i) for i in team.parent[s]]]
-        out = fn.map(n_s)(X[:, s], source, nominal[:, s], PAR[:, s])
+        ex = EX[:, s] if n_exo == n else ca.repmat(EX, 1, n_s)
+        out = fn.map(n_s)(X[:, s], source, nominal[:, s], ex, PAR[:, s])
         rates.append(out[0])
         aux.append(out[1])
         if g.has_children:
             bcs.append(out[2])
-    return ca.Function("closed_loop_rate", [X, PLAN, NOM], [ca.horzcat(*rates), ca.horzcat(*aux)])
+    return ca.Function("closed_loop_rate", [X, PLAN, NOM, EX], [ca.horzcat(*rates), ca.horzcat(*aux)])
 
 
 def rk4_step_function(f, h: float):
-    """One RK4 step of the CasADi rate ``f`` as a Function of the state and stage inputs."""
+    """One RK4 step of the CasADi rate ``f`` as a Function of the state and the stage inputs
+    (plan, nominal and exogenous columns at ``t``, ``t + h/2``, ``t + h``)."""
     import casadi as ca
 
     X = ca.MX.sym("X", *f.size_in(0))
-    P = [ca.MX.sym(f"plan{i}", *f.size_in(1)) for i in range(3)]
-    N = [ca.MX.sym(f"nominal{i}", *f.size_in(2)) for i in range(3)]
-    k1, aux = f(X, P[0], N[0])
-    k2, _ = f(X + h / 2 * k1, P[1], N[1])
-    k3, _ = f(X + h / 2 * k2, P[1], N[1])
-    k4, _ = f(X + h * k3, P[2], N[2])
-    return ca.Function("rk4_step", [X, *P, *N], [X + h / 6 * (k1 + 2 * k2 + 2 * k3 + k4), aux])
+    S = [[ca.MX.sym(f"in{j}_{i}", *f.size_in(j)) for i in range(3)] for j in (1, 2, 3)]
+    k1, aux = f(X, *[s[0] for s in S])
+    k2, _ = f(X + h / 2 * k1, *[s[1] for s in S])
+    k3, _ = f(X + h / 2 * k2, *[s[1] for s in S])
+    k4, _ = f(X + h * k3, *[s[2] for s in S])
+    return ca.Function("rk4_step", [X, *[v for s in S for v in s]], [X + h / 6 * (k1 + 2 * k2 + 2 * k3 + k4), aux])
 
 
 class _Recorder:
@@ -328,27 +458,24 @@ class _Recorder:
             self.steps = np.append(self.steps, n_steps)
         self.X = np.empty((len(self.steps), n, len(STATE)))
         self.aux = np.empty((len(self.steps), n, len(AUX)))
-        self._pos = {int(k): i for i, k in enumerate(self.steps)}
-
-    def wanted(self, first: int, count: int) -> tuple[np.ndarray, np.ndarray]:
-        """Offsets within ``first .. first + count - 1`` that are recorded, and their slots."""
-        ks = [k for k in range(first, first + count) if k in self._pos]
-        return np.array(ks, dtype=int) - first, np.array([self._pos[k] for k in ks], dtype=int)
+        self.slot = {int(k): i for i, k in enumerate(self.steps)}
 
 
 def _integrate_numpy(team, sc, X0, plan_jets, nominal, n_steps, h):
     rate = _numpy_rate(team, sc)
+    exo = Exogenous(sc, team.n)
     rec = _Recorder(n_steps, sc.record_every, team.n)
     X = X0
     for k in range(n_steps + 1):
-        k1, aux = rate(X, plan_jets[2 * k], nominal[2 * k])
-        if k in rec._pos:
-            rec.X[rec._pos[k]], rec.aux[rec._pos[k]] = X, aux
+        e0, eh, e1 = (a[0] for a in exo.stages(k, 1))
+        k1, aux = rate(X, plan_jets[2 * k], nominal[2 * k], e0)
+        if k in rec.slot:
+            rec.X[rec.slot[k]], rec.aux[rec.slot[k]] = X, aux
         if k == n_steps:
             break
-        k2, _ = rate(X + h / 2 * k1, plan_jets[2 * k + 1], nominal[2 * k + 1])
-        k3, _ = rate(X + h / 2 * k2, plan_jets[2 * k + 1], nominal[2 * k + 1])
-        k4, _ = rate(X + h * k3, plan_jets[2 * k + 2], nominal[2 * k + 2])
+        k2, _ = rate(X + h / 2 * k1, plan_jets[2 * k + 1], nominal[2 * k + 1], eh)
+        k3, _ = rate(X + h / 2 * k2, plan_jets[2 * k + 1], nominal[2 * k + 1], eh)
+        k4, _ = rate(X + h * k3, plan_jets[2 * k + 2], nominal[2 * k + 2], e1)
         X = X + h / 6 * (k1 + 2 * k2 + 2 * k3 + k4)
     return rec
 
@@ -369,8 +496,8 @@ def _record_block(step, m: int):
 def _integrate_casadi(team, sc, X0, plan_jets, nominal, n_steps, h, compiled: bool | None):
     """Run the horizon in calls of about CHUNK steps, recording every ``record_every``-th.
 
-    Inputs and outputs go through CasADi buffers: a NumPy ``(n, 8)`` C-ordered array is
-    CasADi's ``(8, n)`` column-major matrix, so nothing is converted element by element.
+    Inputs and outputs go through CasADi buffers: a NumPy ``(n, k)`` C-ordered array is
+    CasADi's ``(k, n)`` column-major matrix, so nothing is converted element by element.
     """
     from flatsim import compiled as cc
 
@@ -388,17 +515,18 @@ def _integrate_casadi(team, sc, X0, plan_jets, nominal, n_steps, h, compiled: bo
     functions[("rate", 0)] = f
     runners = dict(zip(functions, cc.maybe_compile(list(functions.values()), compiled), strict=True))
     plan = np.ascontiguousarray(plan_jets.reshape(len(plan_jets), 8))  # rows F..F''' row-major
+    exo = Exogenous(sc, n)
 
     rec = _Recorder(n_steps, every, n)
     X = np.ascontiguousarray(X0)
     rec.X[0] = X
 
     def evaluate(fn, k0: int, m: int, count: int):
-        """``fn`` over ``m`` steps from step ``k0``; returns (X (count, n, 8), aux (count, n, 4))."""
-        stage = [plan[2 * k0 : 2 * (k0 + m) : 2], plan[2 * k0 + 1 : 2 * (k0 + m) : 2],
-                 plan[2 * k0 + 2 : 2 * (k0 + m) + 1 : 2], nominal[2 * k0 : 2 * (k0 + m) : 2],
-                 nominal[2 * k0 + 1 : 2 * (k0 + m) : 2], nominal[2 * k0 + 2 : 2 * (k0 + m) + 1 : 2]]
-        ins = [X, *[np.ascontiguousarray(a) for a in stage]]
+        """``fn`` over ``m`` steps from step ``k0``; returns (X (count, n, k), aux (count, n, 6))."""
+        lo, hi = 2 * k0, 2 * (k0 + m)
+        ins = [X, plan[lo:hi:2], plan[lo + 1 : hi : 2], plan[lo + 2 : hi + 1 : 2],
+               nominal[lo:hi:2], nominal[lo + 1 : hi : 2], nominal[lo + 2 : hi + 1 : 2], *exo.stages(k0, m)]
+        ins = [np.ascontiguousarray(a) for a in ins]
         outs = [np.empty((count, n, len(STATE))), np.empty((count, n, len(AUX)))]
         buf, trigger = fn.buffer()
         for i, a in enumerate(ins):
@@ -419,8 +547,8 @@ def _integrate_casadi(team, sc, X0, plan_jets, nominal, n_steps, h, compiled: bo
         Xs, auxs = evaluate(runners[("tail", tail)], n_blocks * every, tail, 1)
         rec.X[slot], rec.aux[slot - 1] = Xs[0], auxs[0]
         X = np.ascontiguousarray(Xs[0])
-    rate = runners[("rate", 0)]
-    rec.aux[-1] = np.array(rate(X.T, plan[-1], nominal[-1].T)[1]).T
+    e_end = exo.stages(n_steps, 1)[0][0]
+    rec.aux[-1] = np.array(runners[("rate", 0)](X.T, plan[-1], nominal[-1].T, e_end.T)[1]).T
     return rec
 
 
@@ -451,10 +579,11 @@ def run(scenario: Scenario | str, backend: str = "casadi", compiled: bool | None
     nominal = open_loop_signals(team, plan, half, sc.params)
     X0 = initial_state(team)
     # bumpless PID start: derivative-filter states equal the initial body-frame errors
-    aux0 = _numpy_rate(team, sc)(X0, plan_jets[0], nominal[0])[1]
+    e_start = Exogenous(sc, team.n).stages(0, 1)[0][0]
+    aux0 = _numpy_rate(team, sc)(X0, plan_jets[0], nominal[0], e_start)[1]
     e0 = control.body_errors(NumpyBackend(), [X0[:, 0], X0[:, 1], X0[:, 2]], [aux0[:, 2], aux0[:, 3]])
     is_pid = team.kind == KIND_PID
-    X0[is_pid, 6], X0[is_pid, 7] = e0[0][is_pid], e0[1][is_pid]
+    X0[is_pid, STATE.index("filt_x")], X0[is_pid, STATE.index("filt_y")] = e0[0][is_pid], e0[1][is_pid]
     if backend == "casadi":
         rec = _integrate_casadi(team, sc, X0, plan_jets, nominal, n_steps, h, compiled)
     else:
@@ -466,11 +595,14 @@ def _collect(sc: Scenario, team: Team, plan: FlatTrajectory, time, hist, aux) ->
     states: dict = {}
     refs: dict = {}
     inputs: dict = {}
+    torques: dict = {}
     for i, (variant, robot) in enumerate(zip(team.variant, team.robot, strict=True)):
         states.setdefault(variant, {})[robot] = np.column_stack([hist[:, i, :3], aux[:, i, 0]])
         refs.setdefault(variant, {})[robot] = aux[:, i, 2:4]
         inputs.setdefault(variant, {})[robot] = aux[:, i, 0:2]
-    result = Result(sc, time, states, refs, inputs, plan)
+        if sc.plant == "torque":
+            torques.setdefault(variant, {})[robot] = aux[:, i, 4:6]
+    result = Result(sc, time, states, refs, inputs, plan, torques=torques)
     for robot, arr in states[result.primary].items():
         states.setdefault(robot, arr)
     result.metrics = team_metrics(result)

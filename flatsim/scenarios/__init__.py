@@ -58,6 +58,49 @@ class Leader:
     plan_start: tuple[float, float] | None = None
 
 
+PLANTS = ("kinematic", "torque")
+DISTURBANCES = ("constant", "sinusoid", "random")
+
+
+@dataclass(frozen=True)
+class Perturbations:
+    """Plant-side perturbations; every field off by default (section 6.4's future work).
+
+    ``disturbance``: additive wheel torques ``[tau_r, tau_l]`` (N m), ``constant``,
+    ``sinusoid`` (amplitude times ``sin(2 pi f t)``) or ``random`` (zero-mean normal with
+    that standard deviation, redrawn every step, seeded). ``viscous`` (N m s/rad) and
+    ``coulomb`` (N m) wheel friction. ``mismatch``: plant parameters as factors of the
+    controller's nominal ``[m, I, b, d, r]``. ``noise_pose`` ``[x, y, theta]`` and
+    ``noise_speed`` standard deviations of what each controller measures (seeded, redrawn
+    every step). ``torque_limit`` (N m) and ``wheel_speed_limit`` (rad/s) of the motors.
+    Torque-level effects need ``plant = "torque"``.
+    """
+
+    disturbance_kind: str = "constant"
+    disturbance: tuple[float, float] = (0.0, 0.0)
+    frequency: float = 0.0
+    viscous: float = 0.0
+    coulomb: float = 0.0
+    mismatch: tuple[float, float, float, float, float] = (1.0, 1.0, 1.0, 1.0, 1.0)
+    noise_pose: tuple[float, float, float] = (0.0, 0.0, 0.0)
+    noise_speed: float = 0.0
+    torque_limit: float | None = None
+    wheel_speed_limit: float | None = None
+    seed: int = 0
+
+    @property
+    def random(self) -> bool:
+        """Whether any per-robot random signal is drawn."""
+        return (self.disturbance_kind == "random" and any(self.disturbance)) or any(self.noise_pose) \
+            or self.noise_speed > 0
+
+    @property
+    def torque_level(self) -> bool:
+        """Whether anything acts on torques (needs the torque plant)."""
+        return any(self.disturbance) or self.viscous > 0 or self.coulomb > 0 or self.mismatch != (1.0,) * 5 \
+            or self.torque_limit is not None or self.wheel_speed_limit is not None or self.noise_speed > 0
+
+
 @dataclass(frozen=True)
 class Scenario:
     """A validated scenario."""
@@ -74,6 +117,9 @@ class Scenario:
     source: str = ""
     record_dt: float | None = None
     safety_radius: float = 0.2
+    plant: str = "kinematic"
+    perturbations: Perturbations = field(default_factory=Perturbations)
+    inner_gains: tuple[float, float] = (20.0, 20.0)
 
     @property
     def record_every(self) -> int:
@@ -224,7 +270,14 @@ def from_mapping(data: dict, source: str = "<mapping>") -> Scenario:
     cf = _Fields(top.get("control", "any", default={}), "scenario.control")
     epsilon = cf.get("epsilon", "positive", default=0.01)
     pid_filter = cf.get("pid_filter", "positive", default=100.0)
+    inner_gains = (cf.get("inner_k_v", "positive", default=20.0), cf.get("inner_k_omega", "positive", default=20.0))
     cf.done()
+    plant = top.get("plant", "str", default="kinematic")
+    if plant not in PLANTS:
+        raise ScenarioError(f"scenario.plant: unknown plant {plant!r} (expected one of {PLANTS})")
+    perturbations = _perturbations(top.get("perturbations", "any", default={}))
+    if perturbations.torque_level and plant != "torque":
+        raise ScenarioError('scenario.perturbations: torque-level perturbations need plant = "torque"')
 
     raw = top.get("followers", "any", default=[])
     if "formation" in data:
@@ -254,7 +307,47 @@ def from_mapping(data: dict, source: str = "<mapping>") -> Scenario:
     _check_names(followers)
     top.done()
     return Scenario(name, duration, dt, tuple(controllers), params, leader, tuple(followers),
-                    epsilon, pid_filter, source, record_dt, safety_radius)
+                    epsilon, pid_filter, source, record_dt, safety_radius, plant, perturbations, inner_gains)
+
+
+def _perturbations(data: Any) -> Perturbations:
+    """``[perturbations]`` table -> :class:`Perturbations` (every key optional)."""
+    w = "scenario.perturbations"
+    f = _Fields(data, w)
+    dist = f.get("disturbance", "any", default=None)
+    kind, amp, freq = "constant", (0.0, 0.0), 0.0
+    if dist is not None:
+        d = _Fields(dist, f"{w}.disturbance")
+        kind = d.get("kind", "str", default="constant")
+        if kind not in DISTURBANCES:
+            raise ScenarioError(f"{w}.disturbance.kind: unknown kind {kind!r} (expected one of {DISTURBANCES})")
+        amp = d.get("amplitude", "point", required=True)
+        freq = d.get("frequency", "nonneg", default=0.0)
+        if kind == "sinusoid" and freq <= 0:
+            raise ScenarioError(f"{w}.disturbance.frequency: a sinusoid needs frequency > 0")
+        if kind == "random" and min(amp) < 0:
+            raise ScenarioError(f"{w}.disturbance.amplitude: standard deviations must be >= 0")
+        d.done()
+    fr = _Fields(f.get("friction", "any", default={}), f"{w}.friction")
+    viscous, coulomb = fr.get("viscous", "nonneg", default=0.0), fr.get("coulomb", "nonneg", default=0.0)
+    fr.done()
+    mm = _Fields(f.get("mismatch", "any", default={}), f"{w}.mismatch")
+    mismatch = tuple(mm.get(k, "positive", default=1.0) for k in ("m", "I", "b", "d", "r"))
+    mm.done()
+    nz = _Fields(f.get("noise", "any", default={}), f"{w}.noise")
+    pose = nz.get("pose", "pose", default=(0.0, 0.0, 0.0))
+    if min(pose) < 0:
+        raise ScenarioError(f"{w}.noise.pose: standard deviations must be >= 0")
+    speed = nz.get("speed", "nonneg", default=0.0)
+    nz.done()
+    seed = f.get("seed", "nonneg", default=0.0)
+    if seed != int(seed):
+        raise ScenarioError(f"{w}.seed: must be a whole number, got {seed}")
+    out = Perturbations(kind, amp, freq, viscous, coulomb, mismatch, pose, speed,
+                        f.get("torque_limit", "positive", default=None),
+                        f.get("wheel_speed_limit", "positive", default=None), int(seed))
+    f.done()
+    return out
 
 
 def _check_names(followers: list[Follower]) -> None:

@@ -1,0 +1,101 @@
+"""Plant-side perturbations and the torque plant (issue 7, item 1)."""
+
+from __future__ import annotations
+
+import tomllib
+from importlib import resources
+
+import numpy as np
+import pytest
+
+from flatsim import simulate
+from flatsim.scenarios import ScenarioError, from_mapping
+
+
+def thesis(**changes) -> dict:
+    base = tomllib.loads(resources.files("flatsim.scenarios").joinpath("thesis.toml").read_text())
+    base.update(changes)
+    return base
+
+
+ZERO = {"disturbance": {"kind": "constant", "amplitude": [0.0, 0.0]}, "friction": {"viscous": 0.0, "coulomb": 0.0},
+        "mismatch": {"m": 1.0, "I": 1.0, "b": 1.0, "d": 1.0, "r": 1.0}, "noise": {"pose": [0.0, 0.0, 0.0]}}
+
+
+def test_perturbations_off_reproduce_the_nominal_run_exactly():
+    a = simulate.run(from_mapping(thesis(duration=3.0)))
+    b = simulate.run(from_mapping(thesis(duration=3.0, perturbations=ZERO)))
+    for variant in a.scenario.controllers:
+        for robot, st in a.states[variant].items():
+            np.testing.assert_array_equal(st, b.states[variant][robot])
+
+
+def test_constant_disturbance_gives_the_predicted_steady_state_error():
+    """Leader held at the origin, equal wheel torques d pushing forward.
+
+    The inner loop turns d into an acceleration a = 2 d / (m r), so the speed settles
+    a / k_v above the compensator's; eqs 51 and 55 then hold the robot ahead of its
+    reference by e = rho1 a / (rho0 k_v) (the error ODE with that constant input).
+    """
+    d, rho0, rho1, k_v = 0.01, 2.0, 3.0, 20.0
+    sc = from_mapping({
+        "duration": 20.0, "dt": 0.005, "plant": "torque", "controllers": ["flatness"], "control": {"inner_k_v": k_v},
+        "leader": {"start": [0.0, 0.0, 0.0], "goal": [0.0, 0.0, 0.0],
+                   "flatness": {"rho0_x": rho0, "rho1_x": rho1, "rho0_y": rho0, "rho1_y": rho1}},
+        "perturbations": {"disturbance": {"kind": "constant", "amplitude": [d, d]}},
+    })
+    r = simulate.run(sc)
+    p = sc.params
+    a = 2 * d / (p.m * p.r)
+    np.testing.assert_allclose(r.states["leader"][-1, :3], [rho1 * a / (rho0 * k_v), 0.0, 0.0], atol=1e-9)
+
+
+def test_seeded_perturbations_are_reproducible_across_backends():
+    pert = {"disturbance": {"kind": "random", "amplitude": [0.01, 0.02]}, "seed": 7,
+            "noise": {"pose": [0.001, 0.001, 0.002], "speed": 0.001}, "friction": {"viscous": 1e-3, "coulomb": 2e-3},
+            "torque_limit": 0.05, "wheel_speed_limit": 30.0, "mismatch": {"m": 1.2, "d": 0.5}}
+    sc = from_mapping(thesis(duration=1.0, plant="torque", perturbations=pert))
+    a, b, c = simulate.run(sc), simulate.run(sc, backend="numpy"), simulate.run(sc)
+    for variant in sc.controllers:
+        for robot in a.states[variant]:
+            np.testing.assert_allclose(a.states[variant][robot], b.states[variant][robot], rtol=0, atol=1e-9)
+            np.testing.assert_array_equal(a.states[variant][robot], c.states[variant][robot])
+    other = simulate.run(from_mapping(thesis(duration=1.0, plant="torque", perturbations={**pert, "seed": 8})))
+    assert not np.array_equal(other.states["flatness"]["follower1"], a.states["flatness"]["follower1"])
+
+
+def test_torque_limit_is_respected_and_reported():
+    sc = from_mapping(thesis(duration=2.0, plant="torque", perturbations={"torque_limit": 0.02}))
+    r = simulate.run(sc)
+    for variant in sc.controllers:
+        for tau in r.torques[variant].values():
+            assert np.max(np.abs(tau)) <= 0.02 + 1e-15
+    m = r.metrics["controllers"]["flatness"]["follower2"]["torque"]
+    assert m["max_abs"] == pytest.approx(0.02) and 0 < m["saturated_time"] <= 2.0
+
+
+def test_torque_plant_without_perturbations_tracks_exactly_from_exact_start():
+    heading = float(np.arctan2(0.5, 1.5))
+    sc = from_mapping({"duration": 15.0, "plant": "torque", "controllers": ["flatness"],
+                       "leader": {"start": [0.0, 0.0, heading], "goal": [1.5, 0.5, 0.0],
+                                  "flatness": {"rho0_x": 2.0, "rho1_x": 1.0, "rho0_y": 9.0, "rho1_y": 6.0}}})
+    r = simulate.run(sc)
+    assert r.metrics["controllers"]["flatness"]["leader"]["position_error"]["max"] < 1e-9
+
+
+@pytest.mark.parametrize("pert, field", [
+    ({"disturbance": {"kind": "gust", "amplitude": [1, 1]}}, "scenario.perturbations.disturbance.kind"),
+    ({"disturbance": {"kind": "sinusoid", "amplitude": [1, 1]}}, "scenario.perturbations.disturbance.frequency"),
+    ({"friction": {"viscous": -1.0}}, "scenario.perturbations.friction.viscous"),
+    ({"mismatch": {"mass": 1.1}}, "scenario.perturbations.mismatch.mass"),
+    ({"torque_limit": 0.0}, "scenario.perturbations.torque_limit"),
+    ({"noise": {"pose": [0.1, -0.1, 0.0]}}, "scenario.perturbations.noise.pose"),
+])
+def test_bad_perturbations_name_the_field(pert, field):
+    with pytest.raises(ScenarioError, match=field.replace(".", r"\.")):
+        from_mapping(thesis(plant="torque", perturbations=pert))
+
+
+def test_torque_perturbations_need_the_torque_plant():
+    with pytest.raises(ScenarioError, match="plant"):
+        from_mapping(thesis(perturbations={"torque_limit": 0.1}))
