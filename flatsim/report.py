@@ -116,6 +116,9 @@ def render(result, figures: list[tuple[str, str]], notes: list[str] | None = Non
         *metrics_table(result.metrics),
         "",
     ]
+    from flatsim.corrected import report_lines
+
+    lines += report_lines(result.metrics)  # Table 4 at rest, leader on the torque plant
     if notes:
         lines += ["## Notes", "", *notes, ""]
     lines += ["## Figures", ""]

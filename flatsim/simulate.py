@@ -60,7 +60,13 @@ class Result:
 
 
 def plan_for(scenario: Scenario) -> FlatTrajectory:
-    """The leader's plan: eqs 43-47 from the Table 4 start and goal positions."""
+    """The leader's plan from the Table 4 start and goal: eqs 43-47 (``planner = "quintic"``)
+    or the heading-aware rest-to-rest plan (``"rest_to_rest"``, see :mod:`flatsim.corrected`)."""
+    if scenario.leader.planner != "quintic":
+        from flatsim.corrected import plan_for as corrected_plan
+
+        return corrected_plan(scenario.leader.planner, scenario.leader.start, scenario.leader.goal,
+                              scenario.duration, scenario.leader.plan_start)
     start = scenario.leader.plan_start or scenario.leader.start[:2]
     return thesis_plan(start, scenario.leader.goal[:2], scenario.duration)
 
@@ -588,7 +594,12 @@ def run(scenario: Scenario | str, backend: str = "casadi", compiled: bool | None
         rec = _integrate_casadi(team, sc, X0, plan_jets, nominal, n_steps, h, compiled)
     else:
         rec = _integrate_numpy(team, sc, X0, plan_jets, nominal, n_steps, h)
-    return _collect(sc, team, plan, rec.steps * h, rec.X, rec.aux)
+    result = _collect(sc, team, plan, rec.steps * h, rec.X, rec.aux)
+    from flatsim.corrected import extras
+
+    # plan boundary facts (Table 4) and, with [torque_level], the leader on the torque plant
+    result.metrics["corrected"] = extras(result, sc.torque_level)
+    return result
 
 
 def _collect(sc: Scenario, team: Team, plan: FlatTrajectory, time, hist, aux) -> Result:

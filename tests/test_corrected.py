@@ -82,3 +82,20 @@ def test_side_by_side_cli_writes_the_report_and_figure(tmp_path):
     assert "(thesis/REPORT.md)" in text and "(thesis-corrected/REPORT.md)" in text
     assert (tmp_path / "thesis-corrected_torque_plant.png").stat().st_size > 1000
     assert corrected.main([str(tmp_path / "missing"), "--out", str(out)]) == 2
+
+
+def test_shipped_thesis_corrected_scenario_loads_and_plans_table4():
+    import tomllib
+    from importlib import resources
+
+    from flatsim import scenarios, simulate
+
+    sc = scenarios.load("thesis-corrected")
+    assert sc.leader.planner == "rest_to_rest" and sc.torque_level.torque_limit == 0.007
+    assert scenarios.load("thesis").torque_level is None
+    facts = corrected.boundary_facts(simulate.plan_for(sc), sc.leader.start, sc.leader.goal, sc.params)
+    assert all(abs(facts[end]["heading_error"]) < 1e-12 for end in ("start", "goal"))
+    data = tomllib.loads(resources.files(scenarios).joinpath("thesis-corrected.toml").read_text())
+    data["torque_level"]["poles"] = [-1.0, 2.0, -3.0]
+    with pytest.raises(scenarios.ScenarioError, match="scenario.torque_level.poles"):
+        scenarios.from_mapping(data)

@@ -20,7 +20,7 @@ from flatsim.params import RobotParams
 
 CONTROLLERS = ("open_loop", "pid_as_printed", "pid", "flatness")
 LEADER_CONTROLLERS = ("flatness", "open_loop")
-PLANNERS = ("quintic",)
+PLANNERS = ("quintic", "rest_to_rest")  # see flatsim.corrected.plan_for
 FLATNESS_GAINS = ("rho0_x", "rho1_x", "rho0_y", "rho1_y")
 PID_GAINS = ("kp_x", "ki_x", "kd_x", "kp_y", "ki_y", "kd_y")
 
@@ -120,6 +120,8 @@ class Scenario:
     plant: str = "kinematic"
     perturbations: Perturbations = field(default_factory=Perturbations)
     inner_gains: tuple[float, float] = (20.0, 20.0)
+    #: optional ``[torque_level]``: the leader also on the torque plant (flatsim.corrected)
+    torque_level: Any = None
 
     @property
     def record_every(self) -> int:
@@ -305,9 +307,13 @@ def from_mapping(data: dict, source: str = "<mapping>") -> Scenario:
         )
         ff.done()
     _check_names(followers)
+    from flatsim.corrected import parse_torque_level
+
+    torque_level = parse_torque_level(top.get("torque_level", "any"), error=ScenarioError)
     top.done()
     return Scenario(name, duration, dt, tuple(controllers), params, leader, tuple(followers),
-                    epsilon, pid_filter, source, record_dt, safety_radius, plant, perturbations, inner_gains)
+                    epsilon, pid_filter, source, record_dt, safety_radius, plant, perturbations, inner_gains,
+                    torque_level)
 
 
 def _perturbations(data: Any) -> Perturbations:
