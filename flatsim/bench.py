@@ -27,6 +27,7 @@ import json
 import math
 import os
 import platform
+import re
 import shutil
 import subprocess
 import sys
@@ -93,7 +94,7 @@ class Config:
         """Tiny sizes for the smoke test and ``--quick`` (a few seconds in all)."""
         return cls(plan_instants=51, plan_repeats=3, pc_repeats=2, ipopt_intervals=100, ipopt_repeats=2,
                    model_batches=(1, 50), model_budget_s=0.01, loop_single_above=10, sim_followers=(2,),
-                   sim_duration=0.05, sim_repeats=2, ivp_followers=(2,), tooling=False)
+                   sim_duration=0.5, sim_repeats=2, ivp_followers=(2,), ivp_rtol=1e-4, ivp_atol=1e-7, tooling=False)
 
 
 # ---------------------------------------------------------------------------------------
@@ -194,7 +195,21 @@ def machine_info() -> dict:
         "versions": {n: _version(n) for n in ("numpy", "casadi", "sympy", "scipy", "control", "matplotlib")},
         "env": {k: os.environ.get(k) for k in ("OPENBLAS_CORETYPE", "OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS")},
         "gcc": _gcc_version(),
+        "code": _code_version(),
     }
+
+
+def _code_version() -> dict:
+    """The commit benchmarked and any uncommitted changes to the runtime it imports."""
+    def git(*args: str) -> str:
+        try:
+            proc = subprocess.run(["git", *args], cwd=ROOT, capture_output=True, text=True, timeout=20)
+        except (OSError, subprocess.TimeoutExpired):
+            return ""
+        return proc.stdout.strip() if proc.returncode == 0 else ""
+
+    return {"commit": git("rev-parse", "HEAD") or None,
+            "uncommitted": git("status", "--porcelain", "--", "flatsim", "generated").splitlines()}
 
 
 def _gcc_version() -> str | None:
@@ -676,31 +691,30 @@ def bench_simulation(cfg: Config, deadline: Deadline | None = None) -> dict:
 
 
 def _simulate_sizes(cfg: Config, out: dict, deadline: Deadline) -> None:
-    """Every (N, backend) case in increasing N, then solve_ivp for the small N."""
-    rate: dict[str, tuple[int, float]] = {}  # label -> (robots, wall s per simulated s), last measured
-    for n in cfg.sim_followers:
-        reference = None
-        for label, kwargs in out["variants"].items():
+    """Every backend over the sizes in increasing N, the fast ones first (so a tight budget
+    drops the slow backend's large cases, not the others'), solve_ivp after the CasADi ones."""
+    labels = [k for k in out["variants"] if k != "numpy"] + ["solve_ivp"] + [k for k in out["variants"] if k == "numpy"]
+    base = next(iter(out["variants"]))
+    history: dict[str, list[tuple[int, float]]] = {}  # label -> [(robots, wall s per simulated s)]
+    references: dict[int, object] = {}
+    for label in labels:
+        for n in cfg.ivp_followers if label == "solve_ivp" else cfg.sim_followers:
             sc = formation_scenario(n, cfg.sim_duration)
-            skip = _skip_reason(cfg, rate.get(label), _robots(sc), sc.duration, deadline)
+            skip = _skip_reason(cfg, history.get(label, []), _robots(sc), sc.duration, deadline)
             if skip:
                 out["skipped"].append({"label": label, "followers": n, "duration_s": sc.duration, "reason": skip})
                 continue
-            st, result = _timed_runs(lambda sc=sc, kw=kwargs: simulate.run(sc, **kw), cfg)
-            out["cases"].append(_sim_entry(sc, st, label, run_kwargs=kwargs, final_max_error_m=_final_error(result)))
-            rate[label] = (_robots(sc), st["min_s"] / sc.duration)
-            if reference is None and n in cfg.ivp_followers:
-                reference = result
-            del result
-        if n in cfg.ivp_followers:
-            sc = formation_scenario(n, cfg.sim_duration)
-            skip = _skip_reason(cfg, rate.get("solve_ivp"), _robots(sc), sc.duration, deadline)
-            if skip:
-                out["skipped"].append({"label": "solve_ivp", "followers": n, "duration_s": sc.duration,
-                                       "reason": skip})
-                continue
-            out["cases"].append(_ivp_case(cfg, sc, reference))
-            rate["solve_ivp"] = (_robots(sc), out["cases"][-1]["time"]["min_s"] / sc.duration)
+            if label == "solve_ivp":
+                entry = _ivp_case(cfg, sc, references.get(n))
+            else:
+                kwargs = out["variants"][label]
+                st, result = _timed_runs(lambda sc=sc, kw=kwargs: simulate.run(sc, **kw), cfg)
+                entry = _sim_entry(sc, st, label, run_kwargs=kwargs, final_max_error_m=_final_error(result))
+                if label == base and n in cfg.ivp_followers:
+                    references[n] = result
+                del result
+            out["cases"].append(entry)
+            history.setdefault(label, []).append((_robots(sc), entry["time"]["min_s"] / sc.duration))
 
 
 def _timed_runs(fn: Callable[[], object], cfg: Config) -> tuple[dict, object]:
@@ -718,18 +732,30 @@ def _timed_runs(fn: Callable[[], object], cfg: Config) -> tuple[dict, object]:
     return st, value
 
 
-def _skip_reason(cfg: Config, last: tuple[int, float] | None, robots: int, duration: float,
-                 deadline: Deadline) -> str | None:
-    """Why a case is not run: its cost scaled linearly in robots from the last size measured
-    exceeds the per-case budget or the time left. Only decides; nothing is reported from it."""
-    if last is None:
+def estimate_seconds(history: list[tuple[int, float]], robots: int, duration: float) -> float | None:
+    """Rough cost of a case, only to decide whether to run it: affine in robots through the
+    last two sizes measured (slope >= 0), proportional to robots from a single one."""
+    if not history:
         return None
-    estimate = last[1] * duration * robots / last[0]
-    left = deadline.remaining() - cfg.reserve_s
-    if estimate > min(cfg.sim_case_budget_s, left):
-        return (f"not run: {last[0]} robots took {last[1] * duration:.0f} s, so {robots} robots would take at "
-                f"least ~{estimate:.0f} s > {min(cfg.sim_case_budget_s, left):.0f} s available")
-    return None
+    r1, c1 = history[-1]
+    if len(history) == 1:
+        return c1 * duration * robots / r1
+    r0, c0 = history[-2]
+    slope = max(0.0, (c1 - c0) / (r1 - r0)) if r1 != r0 else 0.0
+    return (c1 + slope * (robots - r1)) * duration
+
+
+def _skip_reason(cfg: Config, history: list[tuple[int, float]], robots: int, duration: float,
+                 deadline: Deadline) -> str | None:
+    """Why a case is not run (its estimated cost exceeds the per-case budget or the time
+    left), or None. Only decides; no estimate is reported as a result."""
+    estimate = estimate_seconds(history, robots, duration)
+    available = min(cfg.sim_case_budget_s, deadline.remaining() - cfg.reserve_s)
+    if estimate is None or estimate <= available:
+        return None
+    r, c = history[-1]
+    return (f"not run: {r} robots took {c * duration:.0f} s, so {robots} robots would take roughly "
+            f"{estimate:.0f} s > {max(available, 0):.0f} s available")
 
 
 def _ivp_case(cfg: Config, sc, reference) -> dict:
@@ -764,6 +790,15 @@ def default_tooling_commands(tmp: Path) -> dict[str, list[str]]:
     return {"make derive": [sys.executable, "-m", "derive", "--out", str(tmp)], "make test": ["make", "test"]}
 
 
+def summary_line(output: str) -> str:
+    """The pytest/derive summary line of a command's output, else its last line (300 chars)."""
+    lines = [ln.strip() for ln in output.strip().splitlines() if ln.strip() and not ln.startswith("make[")]
+    for ln in reversed(lines):
+        if re.search(r"\b(passed|failed|error|errors|wrote)\b", ln):
+            return ln.strip("= ")[:300]
+    return (lines[-1] if lines else "")[:300]
+
+
 def bench_tooling(commands: dict[str, list[str]]) -> dict:
     """Wall time and exit status of each command, run once from the repository root."""
     out = {}
@@ -771,9 +806,8 @@ def bench_tooling(commands: dict[str, list[str]]) -> dict:
         t0 = time.perf_counter()
         proc = subprocess.run(cmd, cwd=ROOT, capture_output=True, text=True)
         wall = time.perf_counter() - t0
-        tail = (proc.stdout + proc.stderr).strip().splitlines()[-1:] or [""]
         out[label] = {"command": " ".join(cmd), "time": stats([wall]), "returncode": proc.returncode,
-                      "last_line": tail[0][:300]}
+                      "last_line": summary_line(proc.stdout + proc.stderr)}
     return out
 
 
@@ -794,6 +828,7 @@ def run_all(cfg: Config, sections: tuple[str, ...] = SECTIONS) -> dict:
     res: dict = {"generated": datetime.now(UTC).strftime("%Y-%m-%dT%H:%M:%SZ"), "machine": machine_info(),
                  "config": _jsonable(asdict(cfg)), "section_wall_s": {}}
     for name in sorted(sections, key=SECTIONS.index):
+        res.setdefault("load_average_at_start", {})[name] = _load_average()
         s0 = time.perf_counter()
         if name == "planning":
             res[name] = bench_planning(cfg)
@@ -810,6 +845,14 @@ def run_all(cfg: Config, sections: tuple[str, ...] = SECTIONS) -> dict:
         print(f"bench: {name} done in {time.perf_counter() - s0:.1f} s", flush=True)
     res["total_wall_s"] = time.perf_counter() - t0
     return res
+
+
+def _load_average() -> list[float] | None:
+    """1, 5 and 15 minute load averages (other work on the machine shows up here)."""
+    try:
+        return [round(x, 2) for x in os.getloadavg()]
+    except OSError:
+        return None
 
 
 def _jsonable(obj):
@@ -866,7 +909,9 @@ def summary_rows(res: dict) -> list[tuple[str, str, str]]:
             if cells:
                 rows.append((f"model `{name}`: {label} / hand-written NumPy, by batch", ", ".join(cells),
                              "time ratio, 1 = the NumPy floor"))
-    for c in res.get("simulation", {}).get("cases", []):
+    sim = res.get("simulation", {})
+    order = [*sim.get("variants", {}), "solve_ivp"]
+    for c in sorted(sim.get("cases", []), key=lambda c: (c["followers"], order.index(c["label"]))):
         if c["label"] != c["base"] and c.get("ratio_to_base") is not None:
             rows.append((f"simulation N={c['followers']}: {c['label']} / {c['base']}", _fmt_r(c["ratio_to_base"]),
                          f"wall time per simulated second, >1: {c['base']} faster"))
@@ -886,7 +931,14 @@ def render_markdown(res: dict) -> str:
         "",
         f"Machine: {m['cpu_count']} cores, {m['cpu_model']}, {m['platform']}; Python {m['python']}, "
         + ", ".join(f"{k} {val}" for k, val in v.items() if val) + f"; {m.get('gcc') or 'no gcc'}; "
-        + ", ".join(f"{k}={val}" for k, val in m["env"].items() if val is not None) + ".",
+        + (", ".join(f"{k}={val}" for k, val in m["env"].items() if val is not None) or "OPENBLAS_CORETYPE unset")
+        + ".",
+        "",
+        f"Code: commit {str((m.get('code') or {}).get('commit'))[:12]}"
+        + (f" with uncommitted changes to {len(m['code']['uncommitted'])} runtime files"
+           if (m.get("code") or {}).get("uncommitted") else "") + ". Load average (1 min) at the start of "
+        "each section, from other work on the machine: "
+        + ", ".join(f"{k} {v[0]:.2f}" for k, v in res.get("load_average_at_start", {}).items() if v) + ".",
         "",
         "## Ratios",
         "",
@@ -980,7 +1032,8 @@ def _md_simulation(s: dict) -> list[str]:
            "is measured; cases that would not fit the time budget are listed as not run, not extrapolated.",
            "", f"| N followers | backend | ratio to {base} | wall time | runs | robot-steps/s | "
            "final max error (m) | notes |", "|---|---|---|---|---|---|---|---|"]
-    for c in s["cases"]:
+    order = [*s["variants"], "solve_ivp"]
+    for c in sorted(s["cases"], key=lambda c: (c["followers"], order.index(c["label"]))):
         note = ""
         if c["label"] == "solve_ivp":
             diff = c.get("max_position_difference_to_reference_m")
