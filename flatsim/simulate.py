@@ -262,13 +262,15 @@ def follower_reference(B, parent_bc: list, l, phi):  # noqa: E741 (the dissertat
 
 
 def closed_loop_rate(B, team: Team, X: list, plan_rows: list, nominal: list, exo: list, eps, n_filter,
-                     plant: Plant):
+                     plant: Plant, delayed: list | None = None):
     """Rates of the whole team, level by level (columns over robots; NumPy backend).
 
     Leaders track ``plan_rows`` (rows ``F_d..F_d'''``), followers the reference eqs 28-30
     build from their parent's broadcast. ``nominal`` holds the six signal columns of the
     open-loop robots only (order of ``team.open_loop``); ``exo`` the :data:`EXO` columns,
-    one entry per robot or one shared by all. Returns ``(rates, aux)`` (:data:`AUX`).
+    one entry per robot or one shared by all; ``delayed``, if given, the leaders'
+    broadcast columns that their followers receive instead of the live ones.
+    Returns ``(rates, aux)`` (:data:`AUX`).
     """
     n = team.n
     nominal = [B.scatter(c, team.open_loop, n) for c in nominal]
@@ -292,7 +294,7 @@ def closed_loop_rate(B, team: Team, X: list, plan_rows: list, nominal: list, exo
         )
         rates_parts.append(rates)
         aux_parts.append(aux)
-        bc_parts.append(bc_s)
+        bc_parts.append([c[s] for c in delayed] if delayed is not None and g.level == 0 else bc_s)
     rates = [B.concat([p[k] for p in rates_parts]) for k in range(len(STATE))]
     aux = {name: B.concat([p[k] for p in aux_parts]) for k, name in enumerate(AUX)}
     return rates, aux
@@ -308,8 +310,8 @@ def initial_state(team: Team) -> np.ndarray:
 AUX = ("v", "omega", "rx", "ry", "tau_r", "tau_l")
 #: exogenous columns per stage: wheel disturbance torques, measurement noise on x, y, theta, v
 EXO = ("d_r", "d_l", "n_x", "n_y", "n_theta", "n_v")
-#: random draws come in blocks of this many steps, seeded by (seed, block): identical for
-#: every backend and chunking
+#: random draws come in blocks of this many steps, seeded by (seed, block, robot): identical
+#: for every backend, chunking and team size
 NOISE_BLOCK = 500
 
 
@@ -330,9 +332,10 @@ class Exogenous:
         if not self.p.random:
             return out
         for b in range(k0 // NOISE_BLOCK, (k0 + m - 1) // NOISE_BLOCK + 1):
-            if b not in self._blocks:
-                rng = np.random.default_rng([self.p.seed, b])
-                self._blocks = {b: rng.standard_normal((NOISE_BLOCK, self.n, 6)) * self.scale}
+            if b not in self._blocks:  # per robot, so a robot's draws do not depend on the team size
+                draws = [np.random.default_rng([self.p.seed, b, j]).standard_normal((NOISE_BLOCK, 6))
+                         for j in range(self.n)]
+                self._blocks = {b: np.stack(draws, axis=1) * self.scale}
             lo, hi = max(k0, b * NOISE_BLOCK), min(k0 + m, (b + 1) * NOISE_BLOCK)
             out[lo - k0 : hi - k0] = self._blocks[b][lo - b * NOISE_BLOCK : hi - b * NOISE_BLOCK]
         return out
@@ -362,11 +365,12 @@ def _numpy_rate(team: Team, sc: Scenario):
     B = NumpyBackend()
     plant = plant_for(sc)
 
-    def rate(X: np.ndarray, plan_rows: np.ndarray, nominal: np.ndarray, exo: np.ndarray):
+    def rate(X: np.ndarray, plan_rows: np.ndarray, nominal: np.ndarray, exo: np.ndarray, delayed=None):
         rows = [[plan_rows[r, 0], plan_rows[r, 1]] for r in range(4)]
         rates, aux = closed_loop_rate(
             B, team, [X[:, i] for i in range(X.shape[1])], rows, [nominal[:, k] for k in range(nominal.shape[1])],
             [exo[:, k] for k in range(exo.shape[1])], sc.epsilon, sc.pid_filter, plant,
+            None if delayed is None else [delayed[:, k] for k in range(BROADCAST)],
         )
         return np.stack(rates, axis=-1), np.stack([aux[k] for k in AUX], axis=-1)
 
@@ -419,6 +423,8 @@ def casadi_rate(team: Team, sc: Scenario):
     PLAN = ca.MX.sym("plan", 8, 1)
     NOM = ca.MX.sym("nominal", 6, n_ol)
     EX = ca.MX.sym("exo", len(EXO), n_exo)
+    n_lead = sum(g.robots.stop - g.robots.start for g in team.groups if g.level == 0)
+    DELAY = ca.MX.sym("delayed", BROADCAST, n_lead) if sc.perturbations.leader_delay > 0 else None
     nominal = ca.MX.zeros(6, n)
     if len(team.open_loop):
         nominal[:, [int(i) for i in team.open_loop]] = NOM
@@ -436,17 +442,18 @@ def casadi_rate(team: Team, sc: Scenario):
         rates.append(out[0])
         aux.append(out[1])
         if g.has_children:
-            bcs.append(out[2])
-    return ca.Function("closed_loop_rate", [X, PLAN, NOM, EX], [ca.horzcat(*rates), ca.horzcat(*aux)])
+            bcs.append(DELAY[:, s] if DELAY is not None and g.level == 0 else out[2])
+    ins = [X, PLAN, NOM, EX] + ([DELAY] if DELAY is not None else [])
+    return ca.Function("closed_loop_rate", ins, [ca.horzcat(*rates), ca.horzcat(*aux)])
 
 
 def rk4_step_function(f, h: float):
     """One RK4 step of the CasADi rate ``f`` as a Function of the state and the stage inputs
-    (plan, nominal and exogenous columns at ``t``, ``t + h/2``, ``t + h``)."""
+    (plan, nominal, exogenous and delayed columns at ``t``, ``t + h/2``, ``t + h``)."""
     import casadi as ca
 
     X = ca.MX.sym("X", *f.size_in(0))
-    S = [[ca.MX.sym(f"in{j}_{i}", *f.size_in(j)) for i in range(3)] for j in (1, 2, 3)]
+    S = [[ca.MX.sym(f"in{j}_{i}", *f.size_in(j)) for i in range(3)] for j in range(1, f.n_in())]
     k1, aux = f(X, *[s[0] for s in S])
     k2, _ = f(X + h / 2 * k1, *[s[1] for s in S])
     k3, _ = f(X + h / 2 * k2, *[s[1] for s in S])
@@ -467,21 +474,25 @@ class _Recorder:
         self.slot = {int(k): i for i, k in enumerate(self.steps)}
 
 
-def _integrate_numpy(team, sc, X0, plan_jets, nominal, n_steps, h):
+def _integrate_numpy(team, sc, X0, plan_jets, nominal, n_steps, h, delayed=None, every=None):
     rate = _numpy_rate(team, sc)
     exo = Exogenous(sc, team.n)
-    rec = _Recorder(n_steps, sc.record_every, team.n)
+    rec = _Recorder(n_steps, every or sc.record_every, team.n)
     X = X0
+
+    def at(j: int):
+        return None if delayed is None else delayed[j]
+
     for k in range(n_steps + 1):
         e0, eh, e1 = (a[0] for a in exo.stages(k, 1))
-        k1, aux = rate(X, plan_jets[2 * k], nominal[2 * k], e0)
+        k1, aux = rate(X, plan_jets[2 * k], nominal[2 * k], e0, at(2 * k))
         if k in rec.slot:
             rec.X[rec.slot[k]], rec.aux[rec.slot[k]] = X, aux
         if k == n_steps:
             break
-        k2, _ = rate(X + h / 2 * k1, plan_jets[2 * k + 1], nominal[2 * k + 1], eh)
-        k3, _ = rate(X + h / 2 * k2, plan_jets[2 * k + 1], nominal[2 * k + 1], eh)
-        k4, _ = rate(X + h * k3, plan_jets[2 * k + 2], nominal[2 * k + 2], e1)
+        k2, _ = rate(X + h / 2 * k1, plan_jets[2 * k + 1], nominal[2 * k + 1], eh, at(2 * k + 1))
+        k3, _ = rate(X + h / 2 * k2, plan_jets[2 * k + 1], nominal[2 * k + 1], eh, at(2 * k + 1))
+        k4, _ = rate(X + h * k3, plan_jets[2 * k + 2], nominal[2 * k + 2], e1, at(2 * k + 2))
         X = X + h / 6 * (k1 + 2 * k2 + 2 * k3 + k4)
     return rec
 
@@ -499,7 +510,8 @@ def _record_block(step, m: int):
     return ca.Function(f"rk4_block_{m}", args, [Xs[:, -n:], auxs[:, :n]])
 
 
-def _integrate_casadi(team, sc, X0, plan_jets, nominal, n_steps, h, compiled: bool | None):
+def _integrate_casadi(team, sc, X0, plan_jets, nominal, n_steps, h, compiled: bool | None, delayed=None,
+                      every=None):
     """Run the horizon in calls of about CHUNK steps, recording every ``record_every``-th.
 
     Inputs and outputs go through CasADi buffers: a NumPy ``(n, k)`` C-ordered array is
@@ -510,7 +522,7 @@ def _integrate_casadi(team, sc, X0, plan_jets, nominal, n_steps, h, compiled: bo
     f = casadi_rate(team, sc)
     step = rk4_step_function(f, h)
     n = team.n
-    every = sc.record_every
+    every = every or sc.record_every
     n_blocks, tail = divmod(n_steps, every)
     per_call = max(1, CHUNK // every)
     block = _record_block(step, every)
@@ -532,6 +544,8 @@ def _integrate_casadi(team, sc, X0, plan_jets, nominal, n_steps, h, compiled: bo
         lo, hi = 2 * k0, 2 * (k0 + m)
         ins = [X, plan[lo:hi:2], plan[lo + 1 : hi : 2], plan[lo + 2 : hi + 1 : 2],
                nominal[lo:hi:2], nominal[lo + 1 : hi : 2], nominal[lo + 2 : hi + 1 : 2], *exo.stages(k0, m)]
+        if delayed is not None:
+            ins += [delayed[lo:hi:2], delayed[lo + 1 : hi : 2], delayed[lo + 2 : hi + 1 : 2]]
         ins = [np.ascontiguousarray(a) for a in ins]
         outs = [np.empty((count, n, len(STATE))), np.empty((count, n, len(AUX)))]
         buf, trigger = fn.buffer()
@@ -554,7 +568,8 @@ def _integrate_casadi(team, sc, X0, plan_jets, nominal, n_steps, h, compiled: bo
         rec.X[slot], rec.aux[slot - 1] = Xs[0], auxs[0]
         X = np.ascontiguousarray(Xs[0])
     e_end = exo.stages(n_steps, 1)[0][0]
-    rec.aux[-1] = np.array(runners[("rate", 0)](X.T, plan[-1], nominal[-1].T, e_end.T)[1]).T
+    last = [X.T, plan[-1], nominal[-1].T, e_end.T] + ([delayed[-1].T] if delayed is not None else [])
+    rec.aux[-1] = np.array(runners[("rate", 0)](*last)[1]).T
     return rec
 
 
@@ -590,16 +605,60 @@ def run(scenario: Scenario | str, backend: str = "casadi", compiled: bool | None
     e0 = control.body_errors(NumpyBackend(), [X0[:, 0], X0[:, 1], X0[:, 2]], [aux0[:, 2], aux0[:, 3]])
     is_pid = team.kind == KIND_PID
     X0[is_pid, STATE.index("filt_x")], X0[is_pid, STATE.index("filt_y")] = e0[0][is_pid], e0[1][is_pid]
+    delayed = None
+    if sc.perturbations.leader_delay > 0 and sc.followers:
+        delayed = _delayed_leader_broadcast(sc, team, X0, plan, plan_jets, n_steps, h, backend, compiled)
     if backend == "casadi":
-        rec = _integrate_casadi(team, sc, X0, plan_jets, nominal, n_steps, h, compiled)
+        rec = _integrate_casadi(team, sc, X0, plan_jets, nominal, n_steps, h, compiled, delayed)
     else:
-        rec = _integrate_numpy(team, sc, X0, plan_jets, nominal, n_steps, h)
+        rec = _integrate_numpy(team, sc, X0, plan_jets, nominal, n_steps, h, delayed)
     result = _collect(sc, team, plan, rec.steps * h, rec.X, rec.aux)
     from flatsim.corrected import extras
 
     # plan boundary facts (Table 4) and, with [torque_level], the leader on the torque plant
     result.metrics["corrected"] = extras(result, sc.torque_level)
     return result
+
+
+def _delayed_leader_broadcast(sc, team, X0, plan, plan_jets, n_steps, h, backend, compiled) -> np.ndarray:
+    """What followers receive under ``leader_delay``: ``(2 n_steps + 1, n_leaders, 13)``.
+
+    Leaders do not depend on followers, so they are simulated first on their own (same
+    inputs, same random draws); their broadcast is evaluated at every step and delayed by
+    linear interpolation on the step grid, held at its initial value before ``t = delay``.
+    """
+    import dataclasses
+
+    lead_sc = dataclasses.replace(sc, followers=(),
+                                  perturbations=dataclasses.replace(sc.perturbations, leader_delay=0.0))
+    lead = build_team(lead_sc)
+    half = np.linspace(0.0, sc.duration, 2 * n_steps + 1)
+    nominal = open_loop_signals(lead, plan, half, sc.params)
+    X0_lead = np.ascontiguousarray(X0[: lead.n])
+    integrate = _integrate_casadi if backend == "casadi" else _integrate_numpy
+    args = (compiled,) if backend == "casadi" else ()
+    rec = integrate(lead, lead_sc, X0_lead, plan_jets, nominal, n_steps, h, *args, every=1)
+    n_t, n_l = n_steps + 1, lead.n
+    B = NumpyBackend()
+    P = np.tile(lead.param_matrix(), (n_t, 1))
+    steps = plan_jets[::2]
+    ref = [[np.repeat(steps[:, r, i], n_l) for i in range(2)] for r in range(4)]
+    nom = np.zeros((n_t, n_l, 6))
+    nom[:, lead.open_loop] = nominal[::2][:, : len(lead.open_loop)]
+    exo = np.broadcast_to(Exogenous(lead_sc, n_l).stages(0, n_t)[0], (n_t, n_l, len(EXO)))
+    flat = lambda a: [a[..., k].reshape(-1) for k in range(a.shape[-1])]  # noqa: E731
+    zero = np.zeros(n_t * n_l)
+    _, _, bc = robot_rates(B, flat(rec.X), ref, zero, zero, flat(nom), flat(exo), flat(P),
+                           np.full(n_t * n_l, sc.epsilon), np.full(n_t * n_l, sc.pid_filter), _laws(lead.kind),
+                           plant_for(sc))
+    history = np.stack([np.broadcast_to(c, (n_t * n_l,)) for c in bc], axis=-1).reshape(n_t, n_l, BROADCAST)
+    t_back = np.clip(half - sc.perturbations.leader_delay, 0.0, sc.duration)
+    grid = np.arange(n_t) * h
+    out = np.empty((len(half), n_l, BROADCAST))
+    for i in range(n_l):
+        for k in range(BROADCAST):
+            out[:, i, k] = np.interp(t_back, grid, history[:, i, k])
+    return np.ascontiguousarray(out)
 
 
 def _collect(sc: Scenario, team: Team, plan: FlatTrajectory, time, hist, aux) -> Result:

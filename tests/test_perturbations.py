@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 
 from flatsim import simulate
-from flatsim.scenarios import ScenarioError, from_mapping
+from flatsim.scenarios import ScenarioError, formation, from_mapping
 
 
 def thesis(**changes) -> dict:
@@ -54,13 +54,14 @@ def test_seeded_perturbations_are_reproducible_across_backends():
     pert = {"disturbance": {"kind": "random", "amplitude": [0.01, 0.02]}, "seed": 7,
             "noise": {"pose": [0.001, 0.001, 0.002], "speed": 0.001}, "friction": {"viscous": 1e-3, "coulomb": 2e-3},
             "torque_limit": 0.05, "wheel_speed_limit": 30.0, "mismatch": {"m": 1.2, "d": 0.5}}
-    sc = from_mapping(thesis(duration=1.0, plant="torque", perturbations=pert))
+    sc = from_mapping(thesis(duration=1.0, plant="torque", perturbations=pert, controllers=["flatness", "pid"]))
     a, b, c = simulate.run(sc), simulate.run(sc, backend="numpy"), simulate.run(sc)
     for variant in sc.controllers:
         for robot in a.states[variant]:
             np.testing.assert_allclose(a.states[variant][robot], b.states[variant][robot], rtol=0, atol=1e-9)
             np.testing.assert_array_equal(a.states[variant][robot], c.states[variant][robot])
-    other = simulate.run(from_mapping(thesis(duration=1.0, plant="torque", perturbations={**pert, "seed": 8})))
+    other = simulate.run(from_mapping(thesis(duration=1.0, plant="torque", perturbations={**pert, "seed": 8},
+                                             controllers=["flatness", "pid"])))
     assert not np.array_equal(other.states["flatness"]["follower1"], a.states["flatness"]["follower1"])
 
 
@@ -99,3 +100,30 @@ def test_bad_perturbations_name_the_field(pert, field):
 def test_torque_perturbations_need_the_torque_plant():
     with pytest.raises(ScenarioError, match="plant"):
         from_mapping(thesis(perturbations={"torque_limit": 0.1}))
+
+
+def test_followers_receive_the_leader_state_delay_seconds_late():
+    """With leader_delay = 0.25 s, each follower's eq 28 reference at t is built on the
+    leader's pose at t - 0.25 s (before that, on its initial pose)."""
+    delay = 0.25
+    r = simulate.run(from_mapping(thesis(duration=3.0, perturbations={"leader_delay": delay})))
+    d = int(round(delay / r.scenario.dt))
+    for f in r.scenario.followers:
+        for variant in ("flatness", "pid"):
+            lead = r.states[variant]["leader"]
+            past = np.vstack([np.repeat(lead[:1], d, axis=0), lead[:-d]])
+            want = past[:, :2] - f.l * np.column_stack([np.cos(f.phi + past[:, 2]), np.sin(f.phi + past[:, 2])])
+            np.testing.assert_allclose(r.references[variant][f.name], want, atol=1e-12)
+
+
+def test_delay_and_noise_agree_across_backends():
+    """A team started in formation on its plan (the thesis start spins the followers, and a
+    spinning robot amplifies rounding differences beyond 1e-9)."""
+    leader = {"start": [0.0, 0.0, float(np.arctan2(0.5, 1.5))], "goal": [1.5, 0.5, 0.0],
+              "flatness": {"rho0_x": 2.0, "rho1_x": 1.0, "rho0_y": 9.0, "rho1_y": 6.0}}
+    sc = formation(2, "wedge", controller=["flatness", "pid"], duration=2.0, leader=leader, plant="torque",
+                   perturbations={"leader_delay": 0.1, "noise": {"pose": [0.001, 0.001, 0.001]}, "seed": 3})
+    a, b = simulate.run(sc), simulate.run(sc, backend="numpy")
+    for variant in sc.controllers:
+        for robot in a.states[variant]:
+            np.testing.assert_allclose(a.states[variant][robot], b.states[variant][robot], rtol=0, atol=1e-9)

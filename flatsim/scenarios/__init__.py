@@ -73,6 +73,7 @@ class Perturbations:
     controller's nominal ``[m, I, b, d, r]``. ``noise_pose`` ``[x, y, theta]`` and
     ``noise_speed`` standard deviations of what each controller measures (seeded, redrawn
     every step). ``torque_limit`` (N m) and ``wheel_speed_limit`` (rad/s) of the motors.
+    ``leader_delay`` (s): followers of a leader receive its broadcast that much late.
     Torque-level effects need ``plant = "torque"``.
     """
 
@@ -87,6 +88,7 @@ class Perturbations:
     torque_limit: float | None = None
     wheel_speed_limit: float | None = None
     seed: int = 0
+    leader_delay: float = 0.0
 
     @property
     def random(self) -> bool:
@@ -351,7 +353,8 @@ def _perturbations(data: Any) -> Perturbations:
         raise ScenarioError(f"{w}.seed: must be a whole number, got {seed}")
     out = Perturbations(kind, amp, freq, viscous, coulomb, mismatch, pose, speed,
                         f.get("torque_limit", "positive", default=None),
-                        f.get("wheel_speed_limit", "positive", default=None), int(seed))
+                        f.get("wheel_speed_limit", "positive", default=None), int(seed),
+                        f.get("leader_delay", "nonneg", default=0.0))
     f.done()
     return out
 
@@ -440,13 +443,14 @@ def formation(
         Follower controller(s) to simulate.
     **overrides
         Top-level scenario fields (``duration``, ``dt``, ``record_dt``, ``name``, ``params``,
-        ``leader``, ``control``, ``safety_radius``) or formation fields (``l_phi``,
-        ``flatness``, ``pid``).
+        ``leader``, ``control``, ``safety_radius``, ``plant``, ``perturbations``) or formation
+        fields (``l_phi``, ``flatness``, ``pid``).
 
     Robots start at rest in formation around the leader's Table 4 start.
     """
     formation_keys = {"l_phi", "flatness", "pid"}
-    top_keys = {"duration", "dt", "record_dt", "name", "params", "leader", "control", "safety_radius"}
+    top_keys = {"duration", "dt", "record_dt", "name", "params", "leader", "control", "safety_radius", "plant",
+                "perturbations"}
     for key in overrides:
         if key not in formation_keys | top_keys:
             allowed = sorted(formation_keys | top_keys)
