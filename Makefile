@@ -9,7 +9,7 @@ BENCHENV := $(VENV)/.bench-installed
 .PHONY: help simulate test derive check-generated bench robustness lint clean
 
 help:
-	@echo "make simulate   set up .venv, run the thesis and thesis-corrected scenarios into results/"
+	@echo "make simulate   set up .venv, run thesis into results/ and thesis-corrected into results/thesis-corrected/"
 	@echo "make test       set up .venv with test tools, run lint, the regeneration check and all tests"
 	@echo "make derive     re-derive the model with SymPy and rewrite generated/"
 	@echo "make bench      benchmarks into bench/results.json and bench/BENCH.md"
@@ -28,9 +28,8 @@ $(DEV): pyproject.toml | $(PY)
 	touch $(RUNTIME) $@
 
 simulate: $(RUNTIME)
-	$(PY) -m flatsim simulate --scenario thesis --out results/thesis
-	$(PY) -m flatsim simulate --scenario thesis-corrected --out results/thesis-corrected
-	$(PY) -m flatsim.corrected results/thesis results/thesis-corrected --out results/REPORT.md
+	$(PY) -m flatsim simulate --scenario thesis-corrected --out results/thesis-corrected --no-animation
+	$(PY) -m flatsim simulate --scenario thesis --out results --compare results/thesis-corrected
 
 derive: $(DEV)
 	$(PY) -m derive

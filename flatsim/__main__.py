@@ -12,6 +12,7 @@ sweep      run a sweep (grid or seeded random) of a scenario: table, plots, summ
 from __future__ import annotations
 
 import argparse
+import os
 import sys
 import time
 from pathlib import Path
@@ -58,13 +59,37 @@ def _simulate(args) -> int:
     notes = [f"Simulated in {elapsed:.2f} s ({args.backend} backend).", *warnings]
     if not args.no_animation:
         notes.append("Animation: [formation.gif](formation.gif).")
-    write_text(out / "REPORT.md", report.render(result, figures, notes))
+    text = report.render(result, figures, notes)
+    if args.compare:
+        text += _comparison(result.metrics, out, [Path(d) for d in args.compare])
+    write_text(out / "REPORT.md", text)
     flat = result.metrics["controllers"].get(result.primary, {})
     for robot, m in flat.items():
         print(f"{sc.name} {result.primary} {robot}: max position error {m['position_error']['max']:.4g} m")
     print(f"wrote {out}/metrics.json, REPORT.md, timeseries.npz and {len(figures)} figures in "
           f"{time.perf_counter() - start:.1f} s")
     return 0
+
+
+def _comparison(metrics: dict, out: Path, others: list[Path]) -> str:
+    """A side-by-side section of this result and other result folders (``--compare``)."""
+    import json
+
+    from flatsim import corrected, scenarios
+
+    entries = [(".", metrics)]
+    for d in others:
+        path = d / "metrics.json"
+        if not path.exists():
+            raise scenarios.ScenarioError(f"--compare: {path} does not exist (simulate that scenario first)")
+        rel = os.path.relpath(d.resolve(), out.resolve())
+        entries.append((Path(rel).as_posix(), json.loads(path.read_text())))
+    text = corrected.side_by_side(entries).replace("# Results:", "## Side by side:", 1)
+    for _, m in entries[1:]:
+        name = f"{m.get('scenario', 'scenario')}_torque_plant.png"
+        if corrected.torque_figure(m, out / name):
+            text += f"\n### {m.get('scenario')}: leader on the torque plant\n\n![torque plant]({name})\n"
+    return "\n" + text
 
 
 def _animate(args) -> int:
@@ -110,6 +135,8 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--backend", choices=("casadi", "numpy"), default="casadi")
     p.add_argument("--no-figures", action="store_true", help="skip the PNG figures")
     p.add_argument("--no-animation", action="store_true", help="skip formation.gif")
+    p.add_argument("--compare", nargs="*", default=[], metavar="DIR",
+                   help="result folders to show side by side in REPORT.md")
     p.set_defaults(func=_simulate)
     p = sub.add_parser("animate", help="animate a result folder")
     p.add_argument("result_dir", help="folder written by simulate")

@@ -153,9 +153,30 @@ def overview_figure(result, variant: str, path: Path, title: str, instants: int 
     _save(fig, path)
 
 
+#: at most this many samples per plotted line
+MAX_POINTS = 2000
+
+
+def thinned(result, max_points: int = MAX_POINTS):
+    """A copy of ``result`` keeping every k-th sample, so that figures stay cheap to draw."""
+    import dataclasses
+
+    k = max(1, int(np.ceil(len(result.time) / max_points)))
+    if k == 1:
+        return result
+    idx = np.unique(np.append(np.arange(0, len(result.time), k), len(result.time) - 1))
+
+    def pick(d: dict) -> dict:
+        return {key: (pick(v) if isinstance(v, dict) else v[idx]) for key, v in d.items()}
+
+    return dataclasses.replace(result, time=result.time[idx], states=pick(result.states),
+                               references=pick(result.references), inputs=pick(result.inputs))
+
+
 def all_figures(result, out: Path) -> list[tuple[str, str]]:
     """Write every figure the simulated controllers allow; ``[(file name, title)]``."""
     out = Path(out)
+    result = thinned(result)
     have = set(result.scenario.controllers)
     followers = [f.name for f in result.scenario.followers]
     pid = [v for v in ("pid_as_printed", "pid") if v in have]
