@@ -71,8 +71,10 @@ BACKENDS = ("casadi", "numpy")
 METRICS = (
     "position_error_max", "position_error_rms", "position_error_final",
     "distance_error_absmax", "distance_error_final", "bearing_error_absmax", "bearing_error_final",
-    "formation_error_max", "formation_error_rms", "formation_error_final", "min_distance",
-    "torque_peak", "saturation_fraction",
+    "shape_error_max", "shape_error_final",
+    "formation_error_max", "formation_error_rms", "formation_error_final",
+    "formation_shape_error_max", "formation_shape_error_final", "min_distance",
+    "torque_peak", "saturated_time",
 )
 #: identifying columns before the parameters, and between parameters and metrics
 ID_COLUMNS = ("sweep", "study", "run", "repeat", "seed")
@@ -131,6 +133,7 @@ class Study:
     seed_keys: tuple[str, ...] = ()
     about: str = ""
     criteria: tuple[Criterion, ...] = ()
+    metrics: tuple[str, ...] = ()
 
 
 @dataclass(frozen=True)
@@ -304,8 +307,12 @@ def _study(data: Any, where: str, default_criteria: tuple[Criterion, ...]) -> St
     for i, k in enumerate(seed_keys):
         parse_key(k, f"{where}.seed_keys[{i}]")
     criteria = _criteria(t.get("criteria", "any"), f"{where}.criteria") or default_criteria
+    metrics = t.get("metrics", "strlist", ())
+    for i, metric in enumerate(metrics):
+        if metric not in METRICS:
+            raise SweepError(f"{where}.metrics[{i}]: unknown metric {metric!r} (expected one of {METRICS})")
     study = Study(name, vary, t.get("set", "table", {}), draws, t.get("repeats", "count", 1), tuple(seed_keys),
-                  t.get("about", "str", ""), criteria)
+                  t.get("about", "str", ""), criteria, tuple(metrics))
     t.done()
     return study
 
@@ -628,15 +635,12 @@ def _finite(value: Any) -> Any:
     return value
 
 
-def _torque_columns(result, controller: str, robot: str) -> dict:
-    torques = getattr(result, "torques", None) or {}
-    tau = torques.get(controller, {}).get(robot)
-    if tau is None:
-        return {"torque_peak": None, "saturation_fraction": None}
-    mag = np.max(np.abs(np.asarray(tau)), axis=-1)
-    limit = getattr(getattr(result.scenario, "perturbations", None), "torque_limit", None)
-    fraction = float(np.mean(mag >= limit * (1 - 1e-9))) if limit is not None else 0.0
-    return {"torque_peak": float(np.max(mag)), "saturation_fraction": fraction}
+def _torque_columns(metrics: dict) -> dict:
+    """Peak commanded wheel torque and time at the torque limit (torque plant; else None)."""
+    tq = metrics.get("torque")
+    if not tq:
+        return {"torque_peak": None, "saturated_time": None}
+    return {"torque_peak": tq["max_abs"], "saturated_time": tq["saturated_time"]}
 
 
 def _status(result, controller: str, diverged_above: float) -> tuple[str, str | None]:
@@ -651,29 +655,54 @@ def _status(result, controller: str, diverged_above: float) -> tuple[str, str | 
     return "ok", None
 
 
+def shape_error(result, controller: str, robot: str) -> np.ndarray:
+    """Distance ``(n_t,)`` of a follower from where its ``(l, phi)`` puts it about its
+    leader's *true* pose (eq 27 on the simulated states, as Table 6 measures).
+
+    Unlike ``position_error`` (against the reference the follower's controller built from
+    what it received), this sees a delayed or noisy leader state: with ``(l_m, phi_m)``
+    measured and ``(l, phi)`` wanted, both polar coordinates about the leader,
+    ``|p - p*| = sqrt(l_m^2 + l^2 - 2 l l_m cos(phi_m - phi))``.
+    """
+    from flatsim.metrics import formation_errors
+
+    f = {f.name: f for f in result.scenario.followers}[robot]
+    states = result.states[controller]
+    dl, dphi = formation_errors(states[f.parent][:, :3], states[robot][:, :2], (f.l, f.phi))
+    lm = f.l + dl
+    return np.sqrt(np.maximum(lm**2 + f.l**2 - 2 * f.l * lm * np.cos(dphi), 0.0))
+
+
 def metric_rows(result, diverged_above: float) -> list[dict]:
     """One row per controller and robot of a simulated run (``ROW_COLUMNS`` + ``METRICS``)."""
     rows = []
     for ctrl in result.scenario.controllers:
         robots = result.metrics["controllers"][ctrl]
         team = result.metrics["team"][ctrl]
-        finals = [m["position_error"]["final"] for r, m in robots.items() if r != "leader"]
+        followers = [r for r in robots if r != "leader"]
+        finals = [robots[r]["position_error"]["final"] for r in followers]
+        shapes = {r: shape_error(result, ctrl, r) for r in followers}
         status, reason = _status(result, ctrl, diverged_above)
         shared = {"formation_error_max": team.get("formation_error_max"),
                   "formation_error_rms": team.get("formation_error_rms"),
                   "formation_error_final": max(finals) if finals else None,
+                  "formation_shape_error_max": max(float(np.max(e)) for e in shapes.values()) if shapes else None,
+                  "formation_shape_error_final": max(float(e[-1]) for e in shapes.values()) if shapes else None,
                   "min_distance": team.get("min_distance")}
         for robot, m in robots.items():
             pos = m["position_error"]
             row = {"controller": ctrl, "robot": robot, "status": status, "reason": reason,
                    "position_error_max": pos["max"], "position_error_rms": pos["rms"],
                    "position_error_final": pos["final"]}
+            shape = shapes.get(robot)
+            row["shape_error_max"] = float(np.max(shape)) if shape is not None else None
+            row["shape_error_final"] = float(shape[-1]) if shape is not None else None
             for what in ("distance", "bearing"):
-                s = m.get(f"{what}_error")
-                row[f"{what}_error_absmax"] = max(abs(s["min"]), abs(s["max"])) if s else None
-                row[f"{what}_error_final"] = s["final"] if s else None
+                e = m.get(f"{what}_error")
+                row[f"{what}_error_absmax"] = max(abs(e["min"]), abs(e["max"])) if e else None
+                row[f"{what}_error_final"] = e["final"] if e else None
             row.update(shared)
-            row.update(_torque_columns(result, ctrl, robot))
+            row.update(_torque_columns(m))
             rows.append({k: _finite(row[k]) for k in (*ROW_COLUMNS, *METRICS)})
     return rows
 
@@ -1057,7 +1086,8 @@ def worst(rows: list[dict], metric: str) -> dict[tuple[int, str], float | None]:
 
 #: per-robot metric whose spread over the followers shows the spread of a team metric
 PER_ROBOT = {"formation_error_max": "position_error_max", "formation_error_rms": "position_error_rms",
-             "formation_error_final": "position_error_final"}
+             "formation_error_final": "position_error_final", "formation_shape_error_max": "shape_error_max",
+             "formation_shape_error_final": "shape_error_final"}
 
 
 def spread(rows: list[dict], metric: str) -> dict[tuple[int, str], tuple[float, float]]:
@@ -1163,6 +1193,12 @@ def within(rows: list[dict], metric: str, threshold: float, controller: str) -> 
     return sum(v is not None and v <= threshold for v in values.values()), len(values)
 
 
+def shown(sweep: Sweep, study: Study) -> list[str]:
+    """Metrics a study plots and tabulates: its criteria's, else the sweep's, then its own."""
+    return list(dict.fromkeys([*(c.metric for c in study.criteria), *([] if study.criteria else [sweep.metric]),
+                               *study.metrics]))
+
+
 def _numeric(study: Study) -> Vary | None:
     """The study's x axis: its first numeric parameter (None if there is none)."""
     for v in study.vary:
@@ -1189,7 +1225,7 @@ def study_figure(sweep: Sweep, study: Study, rows: list[dict], path: Path) -> bo
     rows = study_rows(rows, study)
     if vary is None or not rows:
         return False
-    metrics = list(dict.fromkeys([sweep.metric, *(c.metric for c in study.criteria)]))
+    metrics = shown(sweep, study)
     fig, axes = plt.subplots(1, len(metrics), figsize=(5.2 * len(metrics), 3.8), squeeze=False)
     for ax, metric in zip(axes[0], metrics, strict=True):
         band = spread(rows, metric)
@@ -1270,22 +1306,36 @@ def answers(sweep: Sweep, rows: list[dict]) -> list[dict]:
     return out
 
 
+def _first_exceeded(t: Tolerance, nominal: float) -> tuple[float, float] | None:
+    """``(distance from nominal, value)`` of the nearest exceeded value (the interpolated
+    crossing on the upper side); None when nothing tested was exceeded."""
+    sides = []
+    if t.above is not None:
+        x = t.crossing if t.crossing is not None else t.above
+        sides.append((abs(x - nominal), x))
+    if t.below is not None:
+        sides.append((abs(nominal - t.below), t.below))
+    return min(sides) if sides else None
+
+
 def _order_sentence(entry: dict) -> str:
-    """Which controller exceeds first as the parameter grows (upper side)."""
+    """Which controller exceeds the criterion first as the perturbation moves away from
+    nominal; empty when none is exceeded within the tested range (beyond nominal)."""
     tol: dict[str, Tolerance] = entry["tolerances"]
-    if not tol:
+    nominal = entry["vary"].nominal if entry["vary"] else 0.0
+    at_nominal = [k for k, t in tol.items() if t.low is None]
+    firsts = {k: _first_exceeded(t, nominal) for k, t in tol.items() if t.low is not None}
+    exceeded = sorted((f, k) for k, f in firsts.items() if f is not None)
+    if not exceeded:
         return ""
-    def first(t: Tolerance) -> float:
-        if t.low is None:
-            return -math.inf
-        return t.crossing if t.crossing is not None else (t.above if t.above is not None else math.inf)
-    order = sorted(tol, key=lambda k: first(tol[k]))
-    parts = []
-    for k in order:
-        f = first(tol[k])
-        parts.append(f"{_label(k)} (" + ("already at nominal" if f == -math.inf else
-                                          "not in the tested range" if f == math.inf else f"near {_num(f)}") + ")")
-    return "exceeded first by " + ", then ".join(parts) + "."
+    text = "exceeded first by " + ", then ".join(f"{_label(k)} ({'near' if f[1] == tol[k].crossing else 'at'} "
+                                                 f"{_num(f[1])})" for f, k in exceeded)
+    never = [_label(k) for k, f in firsts.items() if f is None]
+    if never:
+        text += f"; {' and '.join(never)} within it over the whole tested range"
+    if at_nominal:
+        text += f"; {' and '.join(_label(k) for k in at_nominal)} beyond it even without the perturbation"
+    return text + "."
 
 
 def _markdown_table(header: list[str], body: list[list[str]]) -> str:
@@ -1342,14 +1392,19 @@ def render_summary(sweep: Sweep, rows: list[dict], figures: dict[str, str], note
     entries = answers(sweep, rows)
     if entries:
         lines += ["## Answers", ""]
-        body = [[e["study"] + (f": {e['vary'].label}" if e["vary"] else ""), _criterion_text(e["criterion"]),
-                 *[e["cells"][c] for c in ctrls]] for e in entries]
-        lines += [_markdown_table(["study", "criterion", *[_label(c) for c in ctrls]], body), ""]
+        groups: dict[str, list[dict]] = {}
         for e in entries:
-            sentence = _order_sentence(e)
-            if sentence:
-                lines.append(f"- **{e['study']}**, {_criterion_text(e['criterion'])}: {sentence}")
-        lines.append("")
+            groups.setdefault(_criterion_text(e["criterion"]), []).append(e)
+        for label, group in groups.items():
+            lines += [f"### {label}", "",
+                      "Tolerated range of each perturbation (the tested values where every run kept the criterion):",
+                      ""]
+            body = [[f"[{e['study']}](#{e['study']})" + (f": {e['vary'].label}" if e["vary"] else ""),
+                     *[e["cells"][c] for c in ctrls]] for e in group]
+            lines += [_markdown_table(["study", *[_label(c) for c in ctrls]], body), ""]
+            sentences = [(e["study"], _order_sentence(e)) for e in group]
+            lines += [f"- **{name}**: {text}" for name, text in sentences if text]
+            lines.append("")
     for study in sweep.studies:
         lines += [f"## {study.name}", ""]
         if study.about:
@@ -1362,7 +1417,7 @@ def render_summary(sweep: Sweep, rows: list[dict], figures: dict[str, str], note
         lines += [f"Varied: {desc}{extra}." + (f" Fixed: `{_flat(study.set)}`." if study.set else ""), ""]
         if study.name in figures:
             lines += [f"![{study.name}]({figures[study.name]})", ""]
-        metrics = list(dict.fromkeys([sweep.metric, *(c.metric for c in study.criteria)]))
+        metrics = shown(sweep, study)
         for metric in metrics:
             lines += [f"{metric.replace('_', ' ')} (worst follower; median, range over seeds):", "",
                       study_table(sweep, study, rows, metric), ""]

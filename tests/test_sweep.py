@@ -354,3 +354,20 @@ def test_numpy_draws_do_not_depend_on_global_state():
     a = sw.run_seed(7, 0, 3, 1)
     np.random.seed(2)
     assert sw.run_seed(7, 0, 3, 1) == a != sw.run_seed(7, 0, 3, 2)
+
+
+def test_shape_error_is_the_tracking_error_unless_the_leader_state_is_delayed(smoke):
+    """Against the true leader pose (eq 27) the formation error equals the error against the
+    follower's own reference when it receives the true state, and exceeds it under a delay."""
+    s, _, _ = smoke
+    run = sw.expand(s)[0]
+    plain = simulate.run(scenarios.from_mapping(copy.deepcopy(run.mapping)))
+    late = copy.deepcopy(run.mapping)
+    late["perturbations"] = {"leader_delay": 0.2}
+    delayed = simulate.run(scenarios.from_mapping(late))
+    for ctrl in plain.scenario.controllers:
+        for f in ("follower1", "follower2"):
+            tracking = np.linalg.norm(plain.states[ctrl][f][:, :2] - plain.references[ctrl][f], axis=1)
+            np.testing.assert_allclose(sw.shape_error(plain, ctrl, f), tracking, rtol=0, atol=1e-9)
+        rows = {r["robot"]: r for r in sw.metric_rows(delayed, 10.0) if r["controller"] == ctrl}
+        assert rows["follower1"]["shape_error_max"] > rows["follower1"]["position_error_max"] + 0.05
