@@ -72,7 +72,8 @@ def build_team(scenario: Scenario) -> Team:
         parent_of[f.name] = f.parent
     by_name = {f.name: f for f in scenario.followers}
     names = ["leader", *[f.name for f in scenario.followers]]
-    has_children = {name: any(f.parent == name for f in scenario.followers) for name in names}
+    parent_names = {f.parent for f in scenario.followers}
+    has_children = {name: name in parent_names for name in names}
     rows = []
     for level in range(max(depth.values()) + 1):
         for parents_first in (True, False):  # within a level: robots with followers first
