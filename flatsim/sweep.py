@@ -35,6 +35,14 @@ recorded (``status`` ``failed`` or ``diverged`` with its ``reason``) and the swe
 Outputs in ``OUT``: ``results.csv`` and ``results.parquet`` (one row per run, controller
 and robot: parameters and metrics), ``figures/STUDY.png`` (metric against the varied
 parameter per controller, with spread), ``SUMMARY.md`` and ``sweep.json`` (timings).
+
+Metric columns (:data:`METRICS`; m, s, N m): per robot ``position_error_*`` (against the
+reference its controller tracked), ``shape_error_*`` (followers: distance from where its
+``(l, phi)`` puts it about its leader's true pose, see :func:`shape_error`),
+``distance_error_*`` and ``bearing_error_*`` (eq 27), ``torque_peak`` and
+``saturated_time`` (torque plant); per team and controller, repeated on each robot's row,
+``formation_error_*`` (the followers' largest ``position_error``),
+``formation_shape_error_*`` (their largest ``shape_error``) and ``min_distance``.
 """
 
 from __future__ import annotations
@@ -938,6 +946,7 @@ def run_sweep(sweep: Sweep, out: Path, workers: int = 0, dask: str | None = None
             run_seconds += sum(payload["seconds"])
             bar.advance(len(chunk.runs))
     finally:
+        results.close()  # stops the workers (cancels what has not started) on an interrupt
         bar.close()
     complete = all(stored[c.index] is not None for c in plan)
     outcome = Outcome(len(runs), len(plan), resumed, computed, complete, 0.0, run_seconds)
@@ -1153,6 +1162,8 @@ def tolerance(groups: list[tuple[float, list[float | None]]], threshold: float, 
     if hi < len(xs) - 1 and math.isfinite(med[hi + 1]) and med[hi + 1] > med[hi]:
         crossing = xs[hi] + (threshold - med[hi]) * (xs[hi + 1] - xs[hi]) / (med[hi + 1] - med[hi])
         crossing = min(max(crossing, xs[hi]), xs[hi + 1])
+        if crossing == xs[hi]:  # e.g. a threshold of 0: nothing to interpolate
+            crossing = None
     return Tolerance(xs[lo], xs[hi], xs[lo - 1] if lo > 0 else None, xs[hi + 1] if hi < len(xs) - 1 else None,
                      crossing, med[i0], tested)
 
@@ -1256,10 +1267,13 @@ def study_figure(sweep: Sweep, study: Study, rows: list[dict], path: Path) -> bo
             if c.metric == metric:
                 ax.axhline(c.threshold, color="k", ls="--", lw=0.8, label=c.label or f"threshold {c.threshold:g}")
         values = [v for v in (*[b[0] for b in band.values()], *[b[1] for b in band.values()]) if v and v > 0]
-        if values and max(values) / min(values) > 100:
+        if "error" in metric and values and max(values) / min(values) > 100:
             ax.set_yscale("log")
+        xs_all = [float(r[vary.name]) for r in rows]
+        if min(xs_all) > 0 and max(xs_all) / min(xs_all) >= 20:
+            ax.set_xscale("log")
         ax.set_xlabel(vary.label)
-        ax.set_ylabel(metric.replace("_", " "))
+        ax.set_ylabel(metric_label(metric))
         ax.grid(alpha=0.3)
         ax.legend(fontsize=7)
     fig.suptitle(f"{sweep.name}: {study.name}", fontsize=10)
@@ -1272,6 +1286,20 @@ def study_figure(sweep: Sweep, study: Study, rows: list[dict], path: Path) -> bo
 
 
 # --------------------------------------------------------------------------- Markdown
+
+
+#: axis and table labels of the metrics, with units
+METRIC_LABELS = {
+    "formation_shape_error_max": "max formation error (m)", "formation_shape_error_final": "final formation error (m)",
+    "formation_error_max": "max error against own reference (m)",
+    "formation_error_final": "final error against own reference (m)", "saturated_time": "time at the torque limit (s)",
+    "torque_peak": "peak commanded wheel torque (N m)",
+}
+
+
+def metric_label(metric: str) -> str:
+    """Readable name of a metric column (with its unit)."""
+    return METRIC_LABELS.get(metric, metric.replace("_", " "))
 
 
 def _label(ctrl: str) -> str:
@@ -1328,14 +1356,52 @@ def _order_sentence(entry: dict) -> str:
     exceeded = sorted((f, k) for k, f in firsts.items() if f is not None)
     if not exceeded:
         return ""
-    text = "exceeded first by " + ", then ".join(f"{_label(k)} ({'near' if f[1] == tol[k].crossing else 'at'} "
-                                                 f"{_num(f[1])})" for f, k in exceeded)
+    steps: list[tuple[tuple[float, float], list[str]]] = []
+    for f, k in exceeded:
+        if steps and _num(steps[-1][0][1]) == _num(f[1]):
+            steps[-1][1].append(k)
+        else:
+            steps.append((f, [k]))
+    parts = []
+    for f, ks in steps:
+        how = "near" if any(f[1] == tol[k].crossing for k in ks) else "at"
+        parts.append(" and ".join(_label(k) for k in ks) + (" together" if len(ks) > 1 else "")
+                     + f" ({how} {_num(f[1])})")
+    text = "exceeded first by " + ", then ".join(parts)
     never = [_label(k) for k, f in firsts.items() if f is None]
     if never:
         text += f"; {' and '.join(never)} within it over the whole tested range"
     if at_nominal:
-        text += f"; {' and '.join(_label(k) for k in at_nominal)} beyond it even without the perturbation"
+        text += f"; {' and '.join(_label(k) for k in at_nominal)} beyond it already at the nominal {_num(nominal)}"
     return text + "."
+
+
+def _margin(t: Tolerance, nominal: float) -> float:
+    """How far from nominal a criterion holds: -1 exceeded at nominal, inf never exceeded."""
+    if t.low is None:
+        return -1.0
+    first = _first_exceeded(t, nominal)
+    return math.inf if first is None else first[0]
+
+
+def head_to_head(group: list[dict], ctrls: list[str]) -> list[str]:
+    """Per pair of controllers, in how many studies of ``group`` each is exceeded first."""
+    lines = []
+    studies = [e for e in group if e["tolerances"]]
+    for i, a in enumerate(ctrls):
+        for b in ctrls[i + 1 :]:
+            counts = {"a": 0, "b": 0, "same": 0, "neither": 0}
+            for e in studies:
+                nominal = e["vary"].nominal
+                ma, mb = _margin(e["tolerances"][a], nominal), _margin(e["tolerances"][b], nominal)
+                if ma == mb:
+                    counts["neither" if ma == math.inf else "same"] += 1
+                else:
+                    counts["a" if ma < mb else "b"] += 1
+            lines.append(f"- {_label(a)} against {_label(b)}, over {len(studies)} studies: {_label(a)} exceeds it "
+                         f"first in {counts['a']}, {_label(b)} first in {counts['b']}, both at the same tested value "
+                         f"in {counts['same']}, neither in {counts['neither']}.")
+    return lines
 
 
 def _markdown_table(header: list[str], body: list[list[str]]) -> str:
@@ -1405,6 +1471,9 @@ def render_summary(sweep: Sweep, rows: list[dict], figures: dict[str, str], note
             sentences = [(e["study"], _order_sentence(e)) for e in group]
             lines += [f"- **{name}**: {text}" for name, text in sentences if text]
             lines.append("")
+            if len(ctrls) > 1 and any(e["tolerances"] for e in group):
+                lines += ["Head to head (which controller leaves the criterion first as the perturbation grows):",
+                          "", *head_to_head(group, ctrls), ""]
     for study in sweep.studies:
         lines += [f"## {study.name}", ""]
         if study.about:
@@ -1419,7 +1488,7 @@ def render_summary(sweep: Sweep, rows: list[dict], figures: dict[str, str], note
             lines += [f"![{study.name}]({figures[study.name]})", ""]
         metrics = shown(sweep, study)
         for metric in metrics:
-            lines += [f"{metric.replace('_', ' ')} (worst follower; median, range over seeds):", "",
+            lines += [f"{metric_label(metric)}, worst follower (median and range over seeds):", "",
                       study_table(sweep, study, rows, metric), ""]
         reasons = sorted({f"{r['controller']}: {r['reason']}" for r in study_rows(rows, study)
                           if r["status"] != "ok" and r["robot"] == "leader"})
@@ -1461,8 +1530,13 @@ def write_report(out: Path, report: Path, sweep: Sweep, rows: list[dict], notes:
 def cli(args) -> int:
     """``python -m flatsim sweep SWEEP --out DIR [--workers N | --dask ADDRESS|local]``."""
     sweep = load(args.sweep_file)
-    outcome = run_sweep(sweep, Path(args.out), workers=args.workers, dask=args.dask, chunk_size=args.chunk_size,
-                        max_chunks=args.max_chunks, progress=not args.no_progress)
+    try:
+        outcome = run_sweep(sweep, Path(args.out), workers=args.workers, dask=args.dask,
+                            chunk_size=args.chunk_size, max_chunks=args.max_chunks, progress=not args.no_progress)
+    except KeyboardInterrupt:
+        print(f"\n{sweep.name}: interrupted; finished chunks are kept in {args.out}/chunks: run the same command "
+              "to resume", file=sys.stderr)
+        return 130
     where = "dask " + args.dask if args.dask else (f"{args.workers} worker processes" if args.workers else
                                                   "in process")
     if not outcome.complete:
@@ -1476,7 +1550,9 @@ def cli(args) -> int:
     if args.report:
         note = (f"Produced by `python -m flatsim sweep {args.sweep_file} --out {args.out}"
                 + (f" --workers {args.workers}" if args.workers else "") + (f" --dask {args.dask}" if args.dask else "")
-                + f"` ({outcome.runs} runs; {_clock(outcome.seconds)} wall time for this call, {where}).")
+                + f"` ({outcome.runs} runs; {_clock(outcome.seconds)} wall time for this call, {where}"
+                + (f", {outcome.resumed} of {outcome.chunks} chunks resumed from an earlier call" if outcome.resumed
+                   else "") + ").")
         path = write_report(Path(args.out), Path(args.report), sweep, outcome.rows, [note])
         print(f"wrote {path}")
     return 0

@@ -371,3 +371,17 @@ def test_shape_error_is_the_tracking_error_unless_the_leader_state_is_delayed(sm
             np.testing.assert_allclose(sw.shape_error(plain, ctrl, f), tracking, rtol=0, atol=1e-9)
         rows = {r["robot"]: r for r in sw.metric_rows(delayed, 10.0) if r["controller"] == ctrl}
         assert rows["follower1"]["shape_error_max"] > rows["follower1"]["position_error_max"] + 0.05
+
+
+def test_order_sentence_and_head_to_head_name_who_leaves_the_criterion_first():
+    vary = sw.Vary("x", ("k",), nominal=0.0, label="x")
+    tol = {"pid": sw.tolerance([(0.0, [0.01]), (1.0, [0.02]), (2.0, [0.09])], 0.05, 0.0),
+           "flatness": sw.tolerance([(0.0, [0.0]), (1.0, [0.09]), (2.0, [0.2])], 0.05, 0.0),
+           "pid_as_printed": sw.tolerance([(0.0, [0.2]), (1.0, [0.2]), (2.0, [0.2])], 0.05, 0.0)}
+    entry = {"vary": vary, "tolerances": tol}
+    text = sw._order_sentence(entry)
+    assert text.startswith("exceeded first by flatness (near 0.556), then PID (corrected) (near 1.43)")
+    assert "PID (eq 68 as printed) beyond it already at the nominal 0" in text
+    lines = sw.head_to_head([entry], ["pid", "flatness"])
+    assert lines == ["- PID (corrected) against flatness, over 1 studies: PID (corrected) exceeds it first in 0, "
+                     "flatness first in 1, both at the same tested value in 0, neither in 0."]
