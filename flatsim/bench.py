@@ -83,7 +83,7 @@ class Config:
     #: (or the time left) is not run and is reported as skipped, never extrapolated
     sim_case_budget_s: float = 240.0
     #: wall-clock budget of the whole run (make bench must finish in 15 minutes)
-    total_budget_s: float = 780.0
+    total_budget_s: float = 810.0
     #: time kept back for the remaining cases and writing the outputs
     reserve_s: float = 20.0
     tooling: bool = True
