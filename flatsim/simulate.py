@@ -160,6 +160,7 @@ class Plant:
     wheel_speed_limit: float | None
     viscous: float
     coulomb: float
+    noisy: bool = False
 
 
 def plant_for(sc: Scenario) -> Plant:
@@ -167,8 +168,9 @@ def plant_for(sc: Scenario) -> Plant:
     pert = sc.perturbations
     nominal = tuple(float(v) for v in sc.params.as_array())
     actual = tuple(v * f for v, f in zip(nominal, pert.mismatch, strict=True))
+    noisy = any(pert.noise_pose) or pert.noise_speed > 0
     return Plant(sc.plant, nominal, actual, sc.inner_gains, pert.torque_limit, pert.wheel_speed_limit,
-                 pert.viscous, pert.coulomb)
+                 pert.viscous, pert.coulomb, noisy)
 
 
 #: speed scale of the smooth sign in Coulomb friction, rad/s
@@ -209,7 +211,9 @@ def robot_rates(B, X: list, ref: list, lead_speed, lead_rate, nominal: list, exo
     Returns ``(rates, aux[6], broadcast[13])``.
     """
     m_ol, m_fl, m_pid = P[0], P[1], P[2]
-    pose = [X[0] + exo[2], X[1] + exo[3], X[2] + exo[4]]  # what the controller measures
+    # what the controller measures (without noise, the very same expressions as the state,
+    # so that CasADi shares sin/cos of the heading between the law and the plant)
+    pose = [X[0] + exo[2], X[1] + exo[3], X[2] + exo[4]] if plant.noisy else X[:3]
     v_c = X[5]
     zero = B.zeros_like(X[0])
     v_cmd, omega, u_bar, u_bar_dot, omega_dot = zero, zero, zero, zero, zero
@@ -237,7 +241,7 @@ def robot_rates(B, X: list, ref: list, lead_speed, lead_rate, nominal: list, exo
         aux = [v_cmd, omega, rx, ry, zero, zero]
     else:
         k_v, k_w = plant.inner_gains
-        v_m, w_m = X[3] + exo[5], X[4]
+        v_m, w_m = (X[3] + exo[5] if plant.noisy else X[3]), X[4]
         accel = [u_bar + k_v * (v_cmd - v_m), omega_dot + k_w * (omega - w_m)]
         params = [B.full_like(X[0], v) for v in plant.nominal]
         command = B.call("inverse_dynamics", [*pose, v_m, w_m], accel, params)
@@ -404,10 +408,12 @@ def casadi_rate(team: Team, sc: Scenario):
                                      [nom[i] for i in range(6)], [exo[i] for i in range(len(EXO))],
                                      [p[i] for i in range(len(PARAMS))], ca.SX(sc.epsilon), ca.SX(sc.pid_filter),
                                      laws, plant)
-        outs = [ca.vertcat(*rates), ca.vertcat(*aux)]
+        # the inlined generated maps each build their own sin/cos of the same angles:
+        # casadi.cse merges identical subexpressions (a follower's trig count halves)
+        outs = ca.cse([ca.vertcat(*rates), ca.vertcat(*aux), ca.vertcat(*bc)])
         ins = [x, source, nom, exo, p]
-        return {True: ca.Function(f"{name}_parent", ins, [*outs, ca.vertcat(*bc)]),
-                False: ca.Function(f"{name}_leaf", ins, outs)}
+        return {True: ca.Function(f"{name}_parent", ins, outs),
+                False: ca.Function(f"{name}_leaf", ins, outs[:2])}
 
     plan = ca.SX.sym("plan", 8)
     leader = robot_functions("leader_rates", plan, [[plan[2 * r], plan[2 * r + 1]] for r in range(4)],
