@@ -1229,6 +1229,7 @@ def study_figure(sweep: Sweep, study: Study, rows: list[dict], path: Path) -> bo
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
+    import matplotlib.ticker
 
     from flatsim.plots import STYLE
 
@@ -1269,9 +1270,11 @@ def study_figure(sweep: Sweep, study: Study, rows: list[dict], path: Path) -> bo
         values = [v for v in (*[b[0] for b in band.values()], *[b[1] for b in band.values()]) if v and v > 0]
         if "error" in metric and values and max(values) / min(values) > 100:
             ax.set_yscale("log")
-        xs_all = [float(r[vary.name]) for r in rows]
+        xs_all = sorted({float(r[vary.name]) for r in rows})
         if min(xs_all) > 0 and max(xs_all) / min(xs_all) >= 20:
             ax.set_xscale("log")
+            ax.set_xticks(xs_all, [_num(x) for x in xs_all], fontsize=7)
+            ax.xaxis.set_minor_formatter(matplotlib.ticker.NullFormatter())
         ax.set_xlabel(vary.label)
         ax.set_ylabel(metric_label(metric))
         ax.grid(alpha=0.3)
@@ -1465,7 +1468,7 @@ def render_summary(sweep: Sweep, rows: list[dict], figures: dict[str, str], note
             lines += [f"### {label}", "",
                       "Tolerated range of each perturbation (the tested values where every run kept the criterion):",
                       ""]
-            body = [[f"[{e['study']}](#{e['study']})" + (f": {e['vary'].label}" if e["vary"] else ""),
+            body = [[f"[{e['study']}](#{e['study'].lower()})" + (f": {e['vary'].label}" if e["vary"] else ""),
                      *[e["cells"][c] for c in ctrls]] for e in group]
             lines += [_markdown_table(["study", *[_label(c) for c in ctrls]], body), ""]
             sentences = [(e["study"], _order_sentence(e)) for e in group]
