@@ -71,15 +71,13 @@ def plan_for(scenario: Scenario) -> FlatTrajectory:
     return thesis_plan(start, scenario.leader.goal[:2], scenario.duration)
 
 
-def heading_jet(traj: FlatTrajectory, t: np.ndarray, params) -> np.ndarray:
-    """``[theta, omega, omega_dot, 0]`` of a plan at ``t``: exact, rest limits included.
+def heading_jet(state: np.ndarray, rate: np.ndarray) -> np.ndarray:
+    """``[theta, omega, omega_dot, 0]`` of a plan from its states and state rates.
 
-    ``omega_dot`` from the plan's torques through the model; the third derivative is not
-    needed by any reference row used here and is set to 0.
+    From ``FlatTrajectory.states`` (exact, rest limits included) and the model's rate at
+    them; the third derivative is not needed by any reference row used here and is 0.
     """
-    state, torque = traj.states(t, params)
-    rate = model.dynamics(state, torque, params)
-    return np.column_stack([state[:, 2], state[:, 4], rate[:, 4], np.zeros(len(t))])
+    return np.column_stack([state[:, 2], state[:, 4], rate[:, 4], np.zeros(len(state))])
 
 
 def _fill_rest(values: np.ndarray, moving: np.ndarray) -> np.ndarray:
@@ -128,7 +126,7 @@ def open_loop_signals(team: Team, traj: FlatTrajectory, t: np.ndarray, params) -
     rate = model.dynamics(state, torque, params)
     leader_nominal = np.column_stack([state[:, 3], state[:, 4], rate[:, 3], rate[:, 4]])
     rows = traj.eval(t, order=3)
-    heading = heading_jet(traj, t, params)
+    heading = heading_jet(state, rate)
     for j, i in enumerate(team.open_loop):
         if team.parent[i] < 0:
             out[:, j, :4] = leader_nominal
