@@ -42,8 +42,8 @@ def symbolic(spec, inputs):
     for out in spec.outs:
         f = sp.lambdify(symbols, list(out.exprs), modules="numpy")
         cols = [np.broadcast_to(np.asarray(c, float), (N,)) for c in f(*values)]
-        results.append(np.stack(cols, axis=-1).reshape(N, *out.exprs.shape).squeeze(-1)
-                       if out.exprs.shape[1] == 1 else np.stack(cols, -1).reshape(N, *out.exprs.shape))
+        rows, width = out.exprs.shape
+        results.append(np.stack(cols, axis=-1).reshape((N, rows) if width == 1 else (N, rows, width)))
     return results
 
 
