@@ -824,3 +824,29 @@ def min_duration(traj: FlatTrajectory, params: RobotParams | None = None, limits
     if not a > 0:
         raise ValueError("traj: the trajectory does not move, so it has no minimum duration")
     return traj.duration * a
+
+
+def _quintic_planner(start, goal, duration: float) -> FlatTrajectory:
+    """eqs 43-47: quintic in each flat output between the start and goal positions."""
+    return thesis_plan(tuple(start[:2]), tuple(goal[:2]), duration)
+
+
+def _rest_to_rest_planner(start, goal, duration: float) -> FlatTrajectory:
+    """The heading-aware rest-to-rest plan (:func:`rest_to_rest`) between two poses."""
+    return rest_to_rest(tuple(start), tuple(goal), duration)
+
+
+#: the one registry of leader planners: name -> ``f(start_pose, goal_pose, duration)``
+PLANNERS = {"quintic": _quintic_planner, "rest_to_rest": _rest_to_rest_planner}
+
+
+def plan_between(planner: str, start, goal, duration: float, plan_start=None) -> FlatTrajectory:
+    """The plan of ``planner`` (a :data:`PLANNERS` name) from ``start`` to ``goal`` poses.
+
+    ``plan_start`` (``x, y``) overrides the start position of the plan (the robot may start
+    elsewhere, to study an initial tracking error); the start heading is kept.
+    """
+    if planner not in PLANNERS:
+        raise ValueError(f"planner: unknown planner {planner!r} (expected one of {tuple(PLANNERS)})")
+    s = (*(plan_start if plan_start is not None else start[:2]), start[2])
+    return PLANNERS[planner](s, tuple(goal), duration)
