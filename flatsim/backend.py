@@ -12,9 +12,12 @@ from __future__ import annotations
 
 import numpy as np
 
-from flatsim._generated import numpy_model
+from flatsim.model import numpy_functions
 
 Column = np.ndarray
+
+
+_NUMPY = numpy_functions()
 
 
 class NumpyBackend:
@@ -64,7 +67,7 @@ class NumpyBackend:
         """Call generated ``name`` with column lists (vectors) or lists of row pairs (jets)."""
         arrays = [np.stack([np.stack(row, -1) for row in a], -2) if isinstance(a[0], list | tuple)
                   else np.stack(a, -1) for a in args]
-        out = getattr(numpy_model, name)(*arrays)
+        out = _NUMPY[name](*arrays)
         outs = out if isinstance(out, tuple) else (out,)
         res = []
         for o in outs:

@@ -10,7 +10,6 @@ from __future__ import annotations
 import numpy as np
 
 from flatsim import model
-from flatsim._generated import numpy_model
 
 
 def random_input(name: str, shape: tuple[int, int], rng: np.random.Generator, n: int) -> np.ndarray:
@@ -38,12 +37,13 @@ def numpy_vs_casadi(samples: int = 50, seed: int = 0) -> dict[str, float]:
     """Largest relative difference between the NumPy and CasADi twin of each map."""
     rng = np.random.default_rng(seed)
     worst = {}
+    numpy_maps = model.numpy_functions()
     for name, f in model.casadi_functions().items():
         inputs = [random_input(f.name_in(i), f.size_in(i), rng, samples) for i in range(f.n_in())]
         for i, x in enumerate(inputs):  # vectors drawn as (n, rows) from (rows, 1)
             if f.size_in(i)[1] == 1:
                 inputs[i] = x.reshape(samples, -1)
-        want = getattr(numpy_model, name)(*inputs)
+        want = numpy_maps[name](*inputs)
         want = want if isinstance(want, tuple) else (want,)
         err = 0.0
         for k in range(samples):

@@ -14,11 +14,18 @@ evaluates NumPy columns or builds CasADi expressions.
 
 from __future__ import annotations
 
+from collections.abc import Mapping
 from dataclasses import dataclass
 from typing import Any
 
-Col = Any  # a backend column
+#: a backend column: a NumPy array over robots, or a CasADi expression (see flatsim.backend)
+Col = Any
 Rows = list  # list of [c1, c2] rows: F, F', F'', ...
+
+#: flatness gains of eqs 51-52 (leader) and 63-64 (followers), by name
+FLAT_GAINS = ("rho0_x", "rho1_x", "rho0_y", "rho1_y")
+#: PID gains of eq 68, by name
+PID_GAINS = ("kp_x", "ki_x", "kd_x", "kp_y", "ki_y", "kd_y")
 
 
 @dataclass
@@ -31,14 +38,14 @@ class FlatnessOutput:
     omega_dot: Col
 
 
-def flatness_law(B, pose: list, v: Col, ref: Rows, gains: list, eps: Col) -> FlatnessOutput:
+def flatness_law(B, pose: list, v: Col, ref: Rows, gains: Mapping[str, Col], eps: Col) -> FlatnessOutput:
     """Flatness-based tracking controller (eqs 49-52, 63-64) with the eq 38 inverse.
 
     Parameters
     ----------
     pose : [x, y, theta] columns; ``v`` the compensator state (eq 37).
     ref : rows ``F_ref, F_ref', F_ref'', F_ref'''`` of the reference.
-    gains : ``[rho0_x, rho1_x, rho0_y, rho1_y]`` columns (x: eq 51, y: eq 52).
+    gains : columns by :data:`FLAT_GAINS` name (``rho*_x``: eq 51, ``rho*_y``: eq 52).
     eps : regularisation speed of ``1/v`` (see ``kin_decouple``).
 
     The closed loop obeys ``e'' + rho1 e' + rho0 e = 0`` (eqs 55-56) wherever
@@ -46,8 +53,8 @@ def flatness_law(B, pose: list, v: Col, ref: Rows, gains: list, eps: Col) -> Fla
     with the realised ``F''``.
     """
     x, y, th = pose
-    r0 = (gains[0], gains[2])
-    r1 = (gains[1], gains[3])
+    r0 = (gains["rho0_x"], gains["rho0_y"])
+    r1 = (gains["rho1_x"], gains["rho1_y"])
     c, s = B.cos(th), B.sin(th)
     F_dot = (v * c, v * s)
     e = [ref[0][i] - (x, y)[i] for i in range(2)]
@@ -73,7 +80,7 @@ class PidOutput:
 
 def pid_law(
     B, pose: list, ref: Rows, leader_speed: Col, leader_rate: Col, integral: list, filt: list,
-    gains: list, n_filter: Col, printed: Col,
+    gains: Mapping[str, Col], n_filter: Col, printed: Col,
 ) -> PidOutput:
     """PID formation controller (eq 68) on the body-frame errors of eq 59.
 
@@ -86,10 +93,10 @@ def pid_law(
     ``v = v_j (kp_x e_x + ki_x int e_x + kd_x e_x')``, ``omega = kp_y e_y + ...``, or the
     corrected form ``v = heading . F_ref' + PID_x``, ``omega = theta_j' + PID_y``: the
     printed speed channel commands zero speed at zero error, so it cannot track a moving
-    reference without a standing error.
+    reference without a standing error. ``gains`` are columns by :data:`PID_GAINS` name.
     """
     x, y, th = pose
-    kp_x, ki_x, kd_x, kp_y, ki_y, kd_y = gains
+    kp_x, ki_x, kd_x, kp_y, ki_y, kd_y = (gains[k] for k in PID_GAINS)
     c, s = B.cos(th), B.sin(th)
     dx, dy = ref[0][0] - x, ref[0][1] - y
     e_x = c * dx + s * dy

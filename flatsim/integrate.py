@@ -1,21 +1,57 @@
-"""Fixed-step Runge-Kutta 4 integration over batched states."""
+"""Classical fixed-step Runge-Kutta 4: the one implementation used everywhere.
+
+- :func:`rk4_stages`: one step of ``x' = f(x, s)`` whose right-hand side takes a *stage
+  input* ``s`` (the reference, disturbances, ... at ``t``, ``t + h/2``, ``t + h``); the
+  team simulation, the torque-level runs and the review stage use it.
+- :func:`rk4_step` / :func:`rk4`: the same for ``x' = f(t, x)``.
+- :func:`casadi_rk4_step` and :func:`casadi_blocks`: the same step as a CasADi Function,
+  and ``mapaccum`` blocks of it (``m`` steps per call), for the compiled backend.
+
+Why fixed-step RK4: runs are bit-reproducible and directly comparable between
+controllers and backends; step-size convergence is checked by the callers, not assumed.
+"""
 
 from __future__ import annotations
 
 from collections.abc import Callable
+from typing import Any, TypeVar
 
 import numpy as np
 
 Rate = Callable[[float, np.ndarray], np.ndarray]
+S = TypeVar("S")
+
+
+def rk4_stages(f: Callable[[np.ndarray, S], Any], x: np.ndarray, h: float, s0: S, s_half: S, s1: S
+               ) -> tuple[np.ndarray, Any]:
+    """One classical RK4 step of ``x' = f(x, s)`` with stage inputs ``s0, s_half, s1``.
+
+    ``f`` returns the rate, or a tuple whose first element is the rate (the rest, e.g.
+    recorded auxiliary outputs, is passed through from the first stage).
+
+    Returns
+    -------
+    x_next : ndarray
+        ``x + h/6 (k1 + 2 k2 + 2 k3 + k4)``.
+    first : Any
+        ``f(x, s0)`` as returned (so a caller records the stage-1 outputs at ``t``).
+    """
+
+    def rate(y: np.ndarray, s: S) -> np.ndarray:
+        out = f(y, s)
+        return out[0] if isinstance(out, tuple) else out
+
+    first = f(x, s0)
+    k1 = first[0] if isinstance(first, tuple) else first
+    k2 = rate(x + h / 2 * k1, s_half)
+    k3 = rate(x + h / 2 * k2, s_half)
+    k4 = rate(x + h * k3, s1)
+    return x + h / 6 * (k1 + 2 * k2 + 2 * k3 + k4), first
 
 
 def rk4_step(f: Rate, t: float, x: np.ndarray, h: float) -> np.ndarray:
     """One classical RK4 step of ``x' = f(t, x)`` (any array shape)."""
-    k1 = f(t, x)
-    k2 = f(t + h / 2, x + (h / 2) * k1)
-    k3 = f(t + h / 2, x + (h / 2) * k2)
-    k4 = f(t + h, x + h * k3)
-    return x + (h / 6) * (k1 + 2 * k2 + 2 * k3 + k4)
+    return rk4_stages(lambda y, s: f(s, y), x, h, t, t + h / 2, t + h)[0]
 
 
 def rk4(f: Rate, x0: np.ndarray, times: np.ndarray) -> np.ndarray:
@@ -26,3 +62,35 @@ def rk4(f: Rate, x0: np.ndarray, times: np.ndarray) -> np.ndarray:
     for k in range(len(times) - 1):
         out[k + 1] = rk4_step(f, times[k], out[k], times[k + 1] - times[k])
     return out
+
+
+def casadi_rk4_step(f: Any, h: float) -> Any:
+    """One RK4 step of the CasADi rate ``f(X, *inputs) -> (X', aux)`` as a Function.
+
+    Its arguments are ``X`` and each stage input three times (at ``t``, ``t + h/2``,
+    ``t + h``, grouped per input); it returns the next state and the first stage's ``aux``.
+    """
+    import casadi as ca
+
+    X = ca.MX.sym("X", *f.size_in(0))
+    stages = [[ca.MX.sym(f"in{j}_{i}", *f.size_in(j)) for i in range(3)] for j in range(1, f.n_in())]
+    k1, aux = f(X, *[s[0] for s in stages])
+    k2, _ = f(X + h / 2 * k1, *[s[1] for s in stages])
+    k3, _ = f(X + h / 2 * k2, *[s[1] for s in stages])
+    k4, _ = f(X + h * k3, *[s[2] for s in stages])
+    args = [X, *[v for s in stages for v in s]]
+    return ca.Function("rk4_step", args, [X + h / 6 * (k1 + 2 * k2 + 2 * k3 + k4), aux])
+
+
+def casadi_blocks(step: Any, m: int) -> Any:
+    """``m`` steps of ``step`` (see :func:`casadi_rk4_step`) as one Function (``mapaccum``)
+    returning the final state and the first step's ``aux``."""
+    import casadi as ca
+
+    if m == 1:
+        return step
+    acc = step.mapaccum(f"rk4_{m}_steps", m)
+    args = [ca.MX.sym(f"a{i}", acc.size_in(i)) for i in range(acc.n_in())]
+    Xs, auxs = acc(*args)
+    n = step.size_in(0)[1]
+    return ca.Function(f"rk4_block_{m}", args, [Xs[:, -n:], auxs[:, :n]])

@@ -10,11 +10,7 @@ from __future__ import annotations
 import numpy as np
 
 from flatsim import model
-
-
-def wrap(angle):
-    """Angle wrapped to ``(-pi, pi]``."""
-    return np.pi - np.mod(np.pi - np.asarray(angle), 2 * np.pi)
+from flatsim.angles import wrap_angle
 
 
 def settling_time(time: np.ndarray, error: np.ndarray, fraction: float = 0.02) -> float | None:
@@ -58,7 +54,7 @@ def torque_summary(time: np.ndarray, torque: np.ndarray, limit: float | None) ->
 def formation_errors(leader_pose: np.ndarray, follower_xy: np.ndarray, l_phi) -> tuple[np.ndarray, np.ndarray]:
     """Distance and bearing errors ``(n,)`` of a follower to its leader (eq 27)."""
     measured = model.formation_measure(leader_pose, follower_xy)
-    return measured[:, 0] - l_phi[0], wrap(measured[:, 1] - l_phi[1])
+    return measured[:, 0] - l_phi[0], wrap_angle(measured[:, 1] - l_phi[1])
 
 
 def team_metrics(result) -> dict:

@@ -153,6 +153,15 @@ def formation_measure(leader_pose, follower_position) -> np.ndarray:
     )
 
 
+def numpy_functions() -> dict:
+    """``{name: function}`` for every generated NumPy map, unwrapped (raw arrays, no checks).
+
+    The batched closed loop (:mod:`flatsim.backend`) and the run-time checks call these
+    directly: inputs are arrays ``(..., k)`` (jets ``(..., k, 2)``), parameters last.
+    """
+    return {name: getattr(_gen, name) for name in _gen.__all__}
+
+
 @cache
 def _casadi_functions() -> dict:
     from flatsim._generated import casadi_model

@@ -61,12 +61,17 @@ from dataclasses import dataclass
 import numpy as np
 
 from flatsim import control, model
+from flatsim.angles import wrap_angle
 from flatsim.backend import NumpyBackend
+from flatsim.control import FLAT_GAINS
+from flatsim.integrate import rk4_stages
 from flatsim.params import RobotParams
-from flatsim.planning import FlatTrajectory, wrap_angle
+from flatsim.planning import FlatTrajectory
+from flatsim.sim.plant import inner_loop_torques
+from flatsim.thesis import FLATNESS_GAINS
 
-#: the dissertation's leader gains (section 4.4): rho0_x, rho1_x, rho0_y, rho1_y
-THESIS_GAINS = (2.0, 1.0, 9.0, 6.0)
+#: the dissertation's leader gains (section 4.4) in :data:`flatsim.control.FLAT_GAINS` order
+THESIS_GAINS = tuple(FLATNESS_GAINS["leader"][k] for k in FLAT_GAINS)
 
 
 def gains_from_poles(poles) -> np.ndarray:
@@ -220,12 +225,14 @@ def cascade_law(state, ref_flat, gains, epsilon: float, k_omega: float, params=N
     n = state.shape[0]
     B = NumpyBackend()
     ref = [[ref_flat[:, r, 0], ref_flat[:, r, 1]] for r in range(4)]
-    cols = [np.broadcast_to(np.asarray(g, dtype=float), (n,)) for g in gains]
-    out = control.flatness_law(B, [state[:, 0], state[:, 1], state[:, 2]], state[:, 3], ref, cols,
-                               np.full(n, float(epsilon)))
-    omega_dot = out.omega_dot + k_omega * (out.omega - state[:, 4])
-    rates = np.stack([out.u_bar, omega_dot], axis=-1)
-    return model.inverse_dynamics(state, rates, model.params_array(params))
+    cols = {k: np.broadcast_to(np.asarray(g, dtype=float), (n,)) for k, g in zip(FLAT_GAINS, gains, strict=True)}
+    measured = [state[:, i] for i in range(5)]
+    out = control.flatness_law(B, measured[:3], measured[3], ref, cols, np.full(n, float(epsilon)))
+    p = np.broadcast_to(model.params_array(params), (n, 5))
+    # the speed command is the measured speed: the inner loop adds no speed feedback (k_v unused)
+    torque = inner_loop_torques(B, [p[:, k] for k in range(5)], measured, measured[3], out.omega, out.u_bar,
+                                out.omega_dot, (0.0, k_omega))
+    return np.stack(torque, axis=-1)
 
 
 # ---------------------------------------------------------------------------------------
@@ -315,7 +322,8 @@ def _integrate(law: Law, refs: tuple[ReferenceSamples, ReferenceSamples], X0: np
     n, nz = X0.shape[0], Z0.shape[1]
     right, left = refs
 
-    def rate(j, Y, ref=right):
+    def rate(Y: np.ndarray, stage: tuple[int, ReferenceSamples]):
+        j, ref = stage
         X, Z = Y[:, :5], Y[:, 5:]
         cmd, zdot = law(ref, j, X, Z)
         tau = saturate(cmd, torque_limit, mode)
@@ -326,14 +334,11 @@ def _integrate(law: Law, refs: tuple[ReferenceSamples, ReferenceSamples], X0: np
     cmds = np.empty((n_steps + 1, n, 2))
     taus = np.empty((n_steps + 1, n, 2))
     for k in range(n_steps + 1):
-        k1, cmds[k], taus[k] = rate(2 * k, Y)
         hist[k] = Y
         if k == n_steps:
+            _, cmds[k], taus[k] = rate(Y, (2 * k, right))
             break
-        k2 = rate(2 * k + 1, Y + h / 2 * k1)[0]
-        k3 = rate(2 * k + 1, Y + h / 2 * k2)[0]
-        k4 = rate(2 * k + 2, Y + h * k3, left)[0]
-        Y = Y + h / 6 * (k1 + 2 * k2 + 2 * k3 + k4)
+        Y, (_, cmds[k], taus[k]) = rk4_stages(rate, Y, h, (2 * k, right), (2 * k + 1, right), (2 * k + 2, left))
         if not np.all(np.isfinite(Y)):
             raise FloatingPointError(f"simulation diverged at t = {(k + 1) * h:.4g} s")
     return hist, cmds, taus

@@ -121,7 +121,7 @@ def test_pid_law_forms():
     one = np.ones(1)
     pose = [0 * one, 0 * one, 0 * one]
     ref = [[0 * one, 0 * one], [0.3 * one, 0 * one]]
-    gains = [5 * one, 0.2 * one, -0.2 * one, 10 * one, 0.2 * one, 1 * one]
+    gains = dict(zip(control.PID_GAINS, [5 * one, 0.2 * one, -0.2 * one, 10 * one, 0.2 * one, 1 * one], strict=True))
     args = (B, pose, ref, 0.3 * one, 0.1 * one, [0 * one, 0 * one], [0 * one, 0 * one], gains, 100 * one)
     printed = control.pid_law(*args, one)
     corrected = control.pid_law(*args, 0 * one)

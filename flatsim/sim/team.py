@@ -12,9 +12,10 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from flatsim.scenarios import PID_GAINS, Scenario
+from flatsim.control import FLAT_GAINS, PID_GAINS
+from flatsim.scenarios import Scenario
+from flatsim.sim.layout import KIND_FLATNESS, KIND_OPEN_LOOP, KIND_PID, P
 
-KIND_OPEN_LOOP, KIND_FLATNESS, KIND_PID = 0, 1, 2
 _KINDS = {"open_loop": KIND_OPEN_LOOP, "flatness": KIND_FLATNESS, "pid": KIND_PID, "pid_as_printed": KIND_PID}
 
 
@@ -37,8 +38,8 @@ class Team:
     parent: np.ndarray
     groups: tuple[Group, ...]
     l_phi: np.ndarray
-    flat_gains: np.ndarray
-    pid_gains: np.ndarray
+    flat_gains: np.ndarray  # (n, 4) in FLAT_GAINS order
+    pid_gains: np.ndarray  # (n, 6) in PID_GAINS order
     printed: np.ndarray
     start: np.ndarray
 
@@ -47,9 +48,14 @@ class Team:
         return len(self.robot)
 
     def param_matrix(self) -> np.ndarray:
-        """``(n, 16)`` per-robot rows of ``flatsim.simulate.PARAMS``: kind masks, gains, ``l, phi``."""
-        masks = np.column_stack([(self.kind == k).astype(float) for k in (KIND_OPEN_LOOP, KIND_FLATNESS, KIND_PID)])
-        return np.column_stack([masks, self.flat_gains, self.pid_gains, self.printed, self.l_phi])
+        """``(n, P.size)`` per-robot parameter rows laid out as :data:`flatsim.sim.layout.P`."""
+        out = np.zeros((self.n, P.size))
+        out[:, P.masks] = np.column_stack([self.kind == k for k in (KIND_OPEN_LOOP, KIND_FLATNESS, KIND_PID)])
+        out[:, P.flat_gains] = self.flat_gains
+        out[:, P.pid_gains] = self.pid_gains
+        out[:, P.printed] = self.printed
+        out[:, P.l_phi] = self.l_phi
+        return out
 
     @property
     def open_loop(self) -> np.ndarray:
@@ -99,7 +105,7 @@ def build_team(scenario: Scenario) -> Team:
             l_phi.append((f.l, f.phi))
             start.append(f.start)
         kind.append(k)
-        fg.append([gains.get(g, 0.0) for g in ("rho0_x", "rho1_x", "rho0_y", "rho1_y")])
+        fg.append([gains.get(g, 0.0) for g in FLAT_GAINS])
         pg.append([pid.get(g, 0.0) for g in PID_GAINS])
         printed.append(1.0 if variant == "pid_as_printed" else 0.0)
     keys = [(lv, has_children[name]) for lv, _, name in rows]

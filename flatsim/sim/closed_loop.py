@@ -1,0 +1,196 @@
+"""The closed loop of a team: every robot's law and plant, written once over backend columns.
+
+:func:`robot_rates` is one set of robots with known references (evaluated on NumPy
+columns, or built once as a CasADi expression by :mod:`flatsim.sim.casadi_graph`);
+:func:`closed_loop_rate` evaluates the whole team level by level on NumPy.
+:class:`ClosedLoop` is what the integrators take: the team, the plant and the law
+settings of a scenario, with the step.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from dataclasses import dataclass
+
+import numpy as np
+
+from flatsim import control
+from flatsim.backend import NumpyBackend
+from flatsim.control import FLAT_GAINS, PID_GAINS
+from flatsim.scenarios import Perturbations, Scenario
+from flatsim.sim.layout import AUX, BC, EXO, LAW_NAMES, NOMINAL, STATE, E, P, S
+from flatsim.sim.plant import Plant, inner_loop_torques, plant_for, wheel_torques
+from flatsim.sim.references import follower_reference
+from flatsim.sim.team import Team, build_team
+
+
+@dataclass(frozen=True)
+class ClosedLoop:
+    """A team's closed loop as the integrators see it.
+
+    ``team`` the batch layout, ``plant`` the robots, ``epsilon`` the regularisation speed of
+    eq 38's ``1/v`` (m/s), ``pid_filter`` the PID derivative filter ``N`` (rad/s),
+    ``perturbations`` the exogenous signals, ``h`` the RK4 step (s) and ``n_steps`` the
+    steps of the horizon, ``record_every`` the steps between recorded samples.
+    """
+
+    team: Team
+    plant: Plant
+    epsilon: float
+    pid_filter: float
+    perturbations: Perturbations
+    h: float
+    n_steps: int
+    record_every: int
+
+    @classmethod
+    def of(cls, sc: Scenario, team: Team | None = None) -> ClosedLoop:
+        """The closed loop of scenario ``sc`` (its team laid out by :func:`build_team`)."""
+        n_steps = int(round(sc.duration / sc.dt))
+        return cls(team if team is not None else build_team(sc), plant_for(sc), sc.epsilon, sc.pid_filter,
+                   sc.perturbations, sc.duration / n_steps, n_steps, sc.record_every)
+
+    @property
+    def delayed(self) -> bool:
+        """Whether followers of leaders receive a delayed broadcast."""
+        return self.perturbations.leader_delay > 0
+
+    @property
+    def laws(self) -> frozenset[str]:
+        """The laws present in the team (only those are built)."""
+        return laws_of(self.team.kind)
+
+
+def laws_of(kinds: np.ndarray) -> frozenset[str]:
+    """Names of the laws of robots of ``kinds`` (:data:`flatsim.sim.layout.LAW_NAMES`)."""
+    return frozenset(LAW_NAMES[int(k)] for k in np.unique(kinds))
+
+
+def robot_rates(B, X: list, ref: list, lead_speed, lead_rate, nominal: list, exo: list, params: list, eps, n_filter,
+                laws: frozenset, plant: Plant) -> tuple[list, list, list]:
+    """Closed-loop rates of a set of robots with known references (columns, any backend).
+
+    ``X`` the state columns (:data:`STATE`), ``ref`` rows ``F_ref..F_ref'''``, ``nominal``
+    the :data:`NOMINAL` open-loop signals, ``exo`` the :data:`EXO` columns (wheel
+    disturbance torques, then the noise on ``x, y, theta, v`` that the controller
+    measures), ``params`` the columns of the parameter layout :data:`P`; the kind masks
+    blend the laws in ``laws`` (only those are built). On the torque plant the laws' speed
+    and yaw-rate commands go through the inner loop of
+    :func:`flatsim.sim.plant.inner_loop_torques`.
+    Returns ``(rates, aux, broadcast)`` (:data:`STATE`, :data:`AUX`, :data:`BC` columns).
+    """
+    m_ol, m_fl, m_pid = params[P.masks]
+    # what the controller measures (without noise, the very same expressions as the state,
+    # so that CasADi shares sin/cos of the heading between the law and the plant)
+    noise = exo[E.noise_pose]
+    pose = [X[i] + noise[i] for i in range(3)] if plant.noisy else X[S.pose]
+    v_c = X[S.v_c]
+    zero = B.zeros_like(X[0])
+    v_cmd, omega, u_bar, u_bar_dot, omega_dot = zero, zero, zero, zero, zero
+    d_int, d_filt = [zero, zero], [zero, zero]
+    rx, ry = ref[0][0], ref[0][1]
+    if "flatness" in laws:
+        gains = dict(zip(FLAT_GAINS, params[P.flat_gains], strict=True))
+        fo = control.flatness_law(B, pose, v_c, ref, gains, eps)
+        v_cmd, omega, u_bar = m_fl * v_c, m_fl * fo.omega, m_fl * fo.u_bar
+        u_bar_dot, omega_dot = m_fl * fo.u_bar_dot, m_fl * fo.omega_dot
+    if "pid" in laws:
+        gains = dict(zip(PID_GAINS, params[P.pid_gains], strict=True))
+        po = control.pid_law(B, pose, ref, lead_speed, lead_rate, X[S.integral], X[S.filt], gains, n_filter,
+                             params[P.printed])
+        v_cmd, omega = v_cmd + m_pid * po.v, omega + m_pid * po.omega
+        d_int = [m_pid * e for e in po.integral_dot]
+        d_filt = [m_pid * e for e in po.filter_dot]
+    if "open_loop" in laws:
+        nv, nw, nu, nwd, nrx, nry = nominal
+        v_cmd, omega, u_bar = v_cmd + m_ol * nv, omega + m_ol * nw, u_bar + m_ol * nu
+        omega_dot = omega_dot + m_ol * nwd
+        rx, ry = m_ol * nrx + (1 - m_ol) * rx, m_ol * nry + (1 - m_ol) * ry
+    rows, head = control.broadcast(B, pose, v_cmd, u_bar, omega, u_bar_dot, omega_dot)
+    controller_rates = [m_fl * u_bar, *d_int, *d_filt]
+    if plant.kind == "kinematic":
+        c, s = B.cos(X[2]), B.sin(X[2])
+        rates = [v_cmd * c, v_cmd * s, omega, zero, zero, *controller_rates]
+        aux = [v_cmd, omega, rx, ry, zero, zero]
+    else:
+        measured = [*pose, X[S.v] + exo[E.noise_speed] if plant.noisy else X[S.v], X[S.omega]]
+        nominal_params = [B.full_like(X[0], v) for v in plant.nominal]
+        command = inner_loop_torques(B, nominal_params, measured, v_cmd, omega, u_bar, omega_dot, plant.inner_gains)
+        tau = wheel_torques(B, plant, X[S.body], command, exo)
+        actual = [B.full_like(X[0], v) for v in plant.actual]
+        rates = [*B.call("dynamics", X[S.body], tau, actual), *controller_rates]
+        applied = [B.clip(t, -plant.torque_limit, plant.torque_limit) for t in command] \
+            if plant.torque_limit is not None else command
+        aux = [X[S.v], X[S.omega], rx, ry, *applied]
+    return rates, aux, [*rows[0], *rows[1], *rows[2], *rows[3], *head, v_cmd]
+
+
+def closed_loop_rate(B, loop: ClosedLoop, X: list, plan_rows: list, nominal: list, exo: list,
+                     delayed: list | None = None) -> tuple[list, dict]:
+    """Rates of the whole team, level by level (columns over robots; NumPy backend).
+
+    Leaders track ``plan_rows`` (rows ``F_d..F_d'''``), followers the reference eqs 28-30
+    build from their parent's broadcast. ``nominal`` holds the :data:`NOMINAL` columns of
+    the open-loop robots only (order of ``team.open_loop``); ``exo`` the :data:`EXO`
+    columns, one entry per robot or one shared by all; ``delayed``, if given, the leaders'
+    broadcast columns that their followers receive instead of the live ones.
+    Returns ``(rates, aux)`` (aux by :data:`AUX` name).
+    """
+    team = loop.team
+    n = team.n
+    nominal = [B.scatter(c, team.open_loop, n) for c in nominal]
+    Pm = team.param_matrix()
+    rates_parts: list = []
+    aux_parts: list = []
+    bc_parts: list = []
+    for g in team.groups:
+        s = g.robots
+        n_s = s.stop - s.start
+        Ps = [Pm[:, k][s] for k in range(P.size)]
+        if g.level == 0:
+            ref = [[B.full(n_s, plan_rows[r][0]), B.full(n_s, plan_rows[r][1])] for r in range(4)]
+            lead_speed = lead_rate = B.full(n_s, 0.0)
+        else:
+            bc = [B.gather(B.concat([part[k] for part in bc_parts]), team.parent[s]) for k in range(BC.size)]
+            l, phi = Ps[P.l_phi]  # noqa: E741 (the dissertation's l)
+            ref = follower_reference(B, bc, l, phi)
+            lead_speed, lead_rate = bc[BC.speed], bc[BC.theta_dot]
+        exo_s = [c[s] if len(c) == n else B.full(n_s, c[0]) for c in exo]
+        rates, aux, bc_s = robot_rates(
+            B, [c[s] for c in X], ref, lead_speed, lead_rate, [c[s] for c in nominal], exo_s, Ps,
+            B.full(n_s, loop.epsilon), B.full(n_s, loop.pid_filter), laws_of(team.kind[s]), loop.plant,
+        )
+        rates_parts.append(rates)
+        aux_parts.append(aux)
+        bc_parts.append([c[s] for c in delayed] if delayed is not None and g.level == 0 else bc_s)
+    rates = [B.concat([p[k] for p in rates_parts]) for k in range(len(STATE))]
+    aux = {name: B.concat([p[k] for p in aux_parts]) for k, name in enumerate(AUX)}
+    return rates, aux
+
+
+def numpy_rate(loop: ClosedLoop) -> Callable:
+    """The team's rate over NumPy arrays: ``rate(X (n, n_state), plan_rows (4, 2),
+    nominal (n_ol, 6), exo (n_exo, 6), delayed=None) -> (X', aux (n, len(AUX)))``."""
+    B = NumpyBackend()
+
+    def rate(X: np.ndarray, plan_rows: np.ndarray, nominal: np.ndarray, exo: np.ndarray, delayed=None):
+        rows = [[plan_rows[r, 0], plan_rows[r, 1]] for r in range(4)]
+        rates, aux = closed_loop_rate(
+            B, loop, [X[:, i] for i in range(X.shape[1])], rows, [nominal[:, k] for k in range(nominal.shape[1])],
+            [exo[:, k] for k in range(exo.shape[1])],
+            None if delayed is None else [delayed[:, k] for k in range(BC.size)],
+        )
+        return np.stack(rates, axis=-1), np.stack([aux[k] for k in AUX], axis=-1)
+
+    return rate
+
+
+def initial_state(team: Team) -> np.ndarray:
+    """``(n, len(STATE))``: every robot at rest at its scenario pose, controller states zero."""
+    X0 = np.zeros((team.n, len(STATE)))
+    X0[:, S.pose] = team.start
+    return X0
+
+
+__all__ = ["EXO", "NOMINAL", "ClosedLoop", "closed_loop_rate", "initial_state", "laws_of", "numpy_rate",
+           "robot_rates"]

@@ -1,0 +1,121 @@
+"""Integrating a :class:`~flatsim.sim.closed_loop.ClosedLoop` over its horizon with RK4.
+
+Two backends run the same laws and the same RK4 (:mod:`flatsim.integrate`): NumPy (the
+reference, stepping in Python) and CasADi (``mapaccum`` blocks of the step, compiled to C
+when a compiler is found). Both record every ``every``-th step into a :class:`Recording`.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from flatsim import compiled as cc
+from flatsim.integrate import casadi_blocks, casadi_rk4_step, rk4_stages
+from flatsim.sim.casadi_graph import casadi_rate
+from flatsim.sim.closed_loop import ClosedLoop, numpy_rate
+from flatsim.sim.exogenous import Exogenous
+from flatsim.sim.layout import AUX, STATE
+
+#: steps per ``mapaccum`` call (building one grows faster than linearly with its length)
+CHUNK = 500
+
+
+class Recording:
+    """Every ``every``-th step (and the last) of the state and the :data:`AUX` outputs."""
+
+    def __init__(self, n_steps: int, every: int, n: int):
+        self.every = every
+        self.steps = np.arange(0, n_steps + 1, every)
+        if self.steps[-1] != n_steps:
+            self.steps = np.append(self.steps, n_steps)
+        self.X = np.empty((len(self.steps), n, len(STATE)))
+        self.aux = np.empty((len(self.steps), n, len(AUX)))
+        self.slot = {int(k): i for i, k in enumerate(self.steps)}
+
+
+def integrate_numpy(loop: ClosedLoop, X0: np.ndarray, plan_jets: np.ndarray, nominal: np.ndarray,
+                    delayed: np.ndarray | None = None, every: int | None = None) -> Recording:
+    """RK4 over NumPy arrays. ``plan_jets`` ``(2 n_steps + 1, 4, 2)`` and ``nominal`` (and
+    ``delayed``) on the half-step grid; returns the recording."""
+    rate = numpy_rate(loop)
+    n_steps, h = loop.n_steps, loop.h
+    exo = Exogenous(loop.perturbations, h, loop.team.n)
+    rec = Recording(n_steps, every or loop.record_every, loop.team.n)
+
+    def f(X: np.ndarray, stage: tuple[int, np.ndarray]):
+        """The rate at half-step ``j`` with that stage's exogenous columns."""
+        j, e = stage
+        return rate(X, plan_jets[j], nominal[j], e, None if delayed is None else delayed[j])
+
+    X = X0
+    for k in range(n_steps + 1):
+        e0, eh, e1 = (a[0] for a in exo.stages(k, 1))
+        if k == n_steps:
+            rec.X[-1], rec.aux[-1] = X, f(X, (2 * k, e0))[1]
+            break
+        X_next, (_, aux) = rk4_stages(f, X, h, (2 * k, e0), (2 * k + 1, eh), (2 * k + 2, e1))
+        if k in rec.slot:
+            rec.X[rec.slot[k]], rec.aux[rec.slot[k]] = X, aux
+        X = X_next
+    return rec
+
+
+def integrate_casadi(loop: ClosedLoop, X0: np.ndarray, plan_jets: np.ndarray, nominal: np.ndarray,
+                     compiled: bool | None, delayed: np.ndarray | None = None, every: int | None = None) -> Recording:
+    """Run the horizon in calls of about :data:`CHUNK` steps, recording every ``every``-th.
+
+    Inputs and outputs go through CasADi buffers: a NumPy ``(n, k)`` C-ordered array is
+    CasADi's ``(k, n)`` column-major matrix, so nothing is converted element by element.
+    """
+    f = casadi_rate(loop)
+    step = casadi_rk4_step(f, loop.h)
+    n, n_steps = loop.team.n, loop.n_steps
+    every = every or loop.record_every
+    n_blocks, tail = divmod(n_steps, every)
+    per_call = max(1, CHUNK // every)
+    block = casadi_blocks(step, every)
+    calls = [(b0, min(per_call, n_blocks - b0)) for b0 in range(0, n_blocks, per_call)]
+    functions = {("blocks", b): block.mapaccum(f"blocks_{b}", b) for b in sorted({b for _, b in calls})}
+    if tail:
+        functions[("tail", tail)] = casadi_blocks(step, tail)
+    functions[("rate", 0)] = f
+    runners = dict(zip(functions, cc.maybe_compile(list(functions.values()), compiled), strict=True))
+    plan = np.ascontiguousarray(plan_jets.reshape(len(plan_jets), 8))  # rows F..F''' row-major
+    exo = Exogenous(loop.perturbations, loop.h, n)
+
+    rec = Recording(n_steps, every, n)
+    X = np.ascontiguousarray(X0)
+    rec.X[0] = X
+
+    def evaluate(fn, k0: int, m: int, count: int) -> list[np.ndarray]:
+        """``fn`` over ``m`` steps from step ``k0``; returns (X (count, n, k), aux (count, n, 6))."""
+        lo, hi = 2 * k0, 2 * (k0 + m)
+        ins = [X, plan[lo:hi:2], plan[lo + 1 : hi : 2], plan[lo + 2 : hi + 1 : 2],
+               nominal[lo:hi:2], nominal[lo + 1 : hi : 2], nominal[lo + 2 : hi + 1 : 2], *exo.stages(k0, m)]
+        if delayed is not None:
+            ins += [delayed[lo:hi:2], delayed[lo + 1 : hi : 2], delayed[lo + 2 : hi + 1 : 2]]
+        ins = [np.ascontiguousarray(a) for a in ins]
+        outs = [np.empty((count, n, len(STATE))), np.empty((count, n, len(AUX)))]
+        buf, trigger = fn.buffer()
+        for i, a in enumerate(ins):
+            buf.set_arg(i, memoryview(a))
+        for i, a in enumerate(outs):
+            buf.set_res(i, memoryview(a))
+        trigger()
+        return outs
+
+    slot = 1
+    for b0, b in calls:
+        Xs, auxs = evaluate(runners[("blocks", b)], b0 * every, b * every, b)
+        rec.X[slot : slot + b] = Xs
+        rec.aux[slot - 1 : slot - 1 + b] = auxs
+        slot += b
+        X = np.ascontiguousarray(Xs[-1])
+    if tail:
+        Xs, auxs = evaluate(runners[("tail", tail)], n_blocks * every, tail, 1)
+        rec.X[slot], rec.aux[slot - 1] = Xs[0], auxs[0]
+        X = np.ascontiguousarray(Xs[0])
+    e_end = exo.stages(n_steps, 1)[0][0]
+    last = [X.T, plan[-1], nominal[-1].T, e_end.T] + ([delayed[-1].T] if delayed is not None else [])
+    rec.aux[-1] = np.array(runners[("rate", 0)](*last)[1]).T
+    return rec

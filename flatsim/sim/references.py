@@ -1,0 +1,101 @@
+"""What each robot tracks: the leader's plan and the formation references (eqs 28-30, 39).
+
+- :func:`plan_for`: the leader's plan from the scenario (planner registry of
+  :mod:`flatsim.planning`).
+- :func:`follower_reference`: a follower's reference rows from its parent's broadcast.
+- :func:`open_loop_signals`: nominal inputs of the open-loop robots (no feedback).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from flatsim import model
+from flatsim.planning import FlatTrajectory, plan_between
+from flatsim.scenarios import Scenario
+from flatsim.sim.layout import BC, NOMINAL
+from flatsim.sim.team import Team
+
+#: speed below which a reference is treated as at rest
+REST_SPEED = 1e-9
+
+
+def plan_for(scenario: Scenario) -> FlatTrajectory:
+    """The leader's plan from the Table 4 start and goal by ``scenario.leader.planner``:
+    eqs 43-47 (``"quintic"``) or the heading-aware rest-to-rest plan (``"rest_to_rest"``)."""
+    lead = scenario.leader
+    return plan_between(lead.planner, lead.start, lead.goal, scenario.duration, lead.plan_start)
+
+
+def heading_jet(state: np.ndarray, rate: np.ndarray) -> np.ndarray:
+    """``[theta, omega, omega_dot, 0]`` of a plan from its states and state rates.
+
+    From ``FlatTrajectory.states`` (exact, rest limits included) and the model's rate at
+    them; the third derivative is not needed by any reference row used here and is 0.
+    """
+    return np.column_stack([state[:, 2], state[:, 4], rate[:, 4], np.zeros(len(state))])
+
+
+def _fill_rest(values: np.ndarray, moving: np.ndarray) -> np.ndarray:
+    """Continue ``values`` from the nearest moving instant where the reference rests."""
+    if moving.all():
+        return values
+    if not moving.any():
+        return np.zeros_like(values)
+    idx = np.flatnonzero(moving)
+    here = np.arange(len(values))
+    pos = np.searchsorted(idx, here)
+    after = idx[np.clip(pos, 0, len(idx) - 1)]
+    before = idx[np.clip(pos - 1, 0, len(idx) - 1)]
+    nearest = np.where(np.abs(before - here) < np.abs(after - here), before, after)
+    return np.where(moving, values, values[nearest])
+
+
+def nominal_inputs(rows: np.ndarray) -> np.ndarray:
+    """``[v, omega, u_bar, omega_dot]`` along a reference jet ``(n_t, 4, 2)`` (eq 39).
+
+    Forward branch ``v = |F'|``; at rest instants the heading rate is continued from the
+    nearest moving instant and ``v = 0`` (the map of eq 39 is 0/0 there).
+    """
+    speed = np.linalg.norm(rows[:, 1], axis=-1)
+    moving = speed > REST_SPEED * max(1.0, float(speed.max(initial=0.0)))
+    with np.errstate(invalid="ignore", divide="ignore"):
+        u_bar, omega = model.kin_flat_to_state(rows[:, :3])[1].T
+        cross_dot = rows[:, 1, 0] * rows[:, 3, 1] - rows[:, 1, 1] * rows[:, 3, 0]
+        dot12 = np.sum(rows[:, 1] * rows[:, 2], axis=-1)
+        omega_dot = cross_dot / speed**2 - 2 * omega * dot12 / speed**2
+    return np.column_stack(
+        [speed, _fill_rest(omega, moving), _fill_rest(u_bar, moving), _fill_rest(omega_dot, moving)]
+    )
+
+
+def open_loop_signals(team: Team, traj: FlatTrajectory, t: np.ndarray, params) -> np.ndarray:
+    """Nominal signals ``(len(t), n_open_loop, len(NOMINAL))`` for the open-loop robots
+    (``team.open_loop``), columns :data:`flatsim.sim.layout.NOMINAL`.
+
+    Leaders: the plan's own inputs (rest limits exact). Followers: the inputs along their
+    reference built by eqs 28-30 on the *planned* leader motion (no robot measures
+    anything in open loop).
+    """
+    out = np.zeros((len(t), max(1, len(team.open_loop)), len(NOMINAL)))
+    state, torque = traj.states(t, params)
+    rate = model.dynamics(state, torque, params)
+    leader_nominal = np.column_stack([state[:, 3], state[:, 4], rate[:, 3], rate[:, 4]])
+    rows = traj.eval(t, order=3)
+    heading = heading_jet(state, rate)
+    for j, i in enumerate(team.open_loop):
+        if team.parent[i] < 0:
+            out[:, j, :4] = leader_nominal
+            out[:, j, 4:] = rows[:, 0]
+        else:
+            ref = model.formation_reference(rows, heading, team.l_phi[i])
+            out[:, j, :4] = nominal_inputs(ref)
+            out[:, j, 4:] = ref[:, 0]
+    return out
+
+
+def follower_reference(B, parent_bc: list, l, phi) -> list:  # noqa: E741 (the dissertation's l)
+    """Reference rows ``F_ref..F_ref'''`` of followers from their parents' broadcasts (eqs 28-30)."""
+    flat = parent_bc[BC.flat]
+    rows = [[flat[2 * r], flat[2 * r + 1]] for r in range(4)]
+    return B.call("formation_reference", rows, parent_bc[BC.heading], [l, phi])
