@@ -49,7 +49,7 @@ $(BENCHENV): pyproject.toml | $(PY)
 	touch $(RUNTIME) $(DEV) $@
 
 bench: $(BENCHENV)
-	$(PY) -m flatsim.bench --out bench
+	$(PY) -m bench --out bench
 
 ROBUSTENV := $(VENV)/.robustness-installed
 $(ROBUSTENV): pyproject.toml | $(PY)

@@ -1,0 +1,54 @@
+"""The benchmark's task (Table 4) and the sizes and repeat counts of one run."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from flatsim import thesis
+
+#: Table 4: rest-to-rest from (0, 0, 0) to (1.5, 0.5, 0) in T = 15 s, as ``[x, y, theta, v, omega]``
+START = np.array([*thesis.TABLE4["start"], 0.0, 0.0])
+GOAL = np.array([*thesis.TABLE4["goal"], 0.0, 0.0])
+DURATION = float(thesis.TABLE4["duration"])
+STATE_NAMES = ("x", "y", "theta", "v", "omega")
+
+
+@dataclass(frozen=True)
+class Config:
+    """Sizes and repeat counts of one benchmark run (defaults: the full ``make bench``)."""
+
+    plan_instants: int = 1501
+    plan_repeats: int = 21
+    pc_repeats: int = 5
+    ipopt_intervals: int = 1500
+    ipopt_repeats: int = 3
+    model_batches: tuple[int, ...] = (1, 1_000, 100_000)
+    model_budget_s: float = 0.3
+    #: the per-robot CasADi loop costs ~0.1 ms a call: one sample at batches above this
+    loop_single_above: int = 10_000
+    sim_followers: tuple[int, ...] = (3, 10, 100, 1000)
+    sim_duration: float = DURATION
+    #: a case whose first run is shorter than this is repeated, ``sim_repeats`` runs in all
+    sim_repeats: int = 3
+    sim_repeat_below_s: float = 12.0
+    ivp_followers: tuple[int, ...] = (3, 10)
+    ivp_rtol: float = 1e-6
+    ivp_atol: float = 1e-9
+    #: a simulation case whose linear-in-N estimate from the last size measured exceeds this
+    #: (or the time left) is not run and is reported as skipped, never extrapolated
+    sim_case_budget_s: float = 240.0
+    #: wall-clock budget of the whole run (make bench must finish in 15 minutes)
+    total_budget_s: float = 810.0
+    #: time kept back for the remaining cases and writing the outputs
+    reserve_s: float = 20.0
+    tooling: bool = True
+    tooling_commands: dict[str, list[str]] = field(default_factory=dict)
+
+    @classmethod
+    def quick(cls) -> Config:
+        """Tiny sizes for the smoke test and ``--quick`` (a few seconds in all)."""
+        return cls(plan_instants=51, plan_repeats=3, pc_repeats=2, ipopt_intervals=100, ipopt_repeats=2,
+                   model_batches=(1, 50), model_budget_s=0.01, loop_single_above=10, sim_followers=(2,),
+                   sim_duration=0.5, sim_repeats=2, ivp_followers=(2,), ivp_rtol=1e-4, ivp_atol=1e-7, tooling=False)

@@ -1,0 +1,262 @@
+"""The run's outputs: ``results.json`` (JSON-ready results), ``BENCH.md`` and ``sim_cost.png``."""
+
+from __future__ import annotations
+
+import json
+import math
+from pathlib import Path
+from typing import Any
+
+from bench.config import STATE_NAMES
+from flatsim.io import write_atomic, write_text
+
+
+def jsonable(obj: Any) -> Any:
+    """``obj`` with NumPy scalars as Python numbers, tuples as lists and non-finite floats as None."""
+    import numpy as np
+
+    if isinstance(obj, dict):
+        return {str(k): jsonable(v) for k, v in obj.items()}
+    if isinstance(obj, list | tuple):
+        return [jsonable(v) for v in obj]
+    if isinstance(obj, np.generic):
+        return obj.item()
+    if isinstance(obj, float) and not math.isfinite(obj):
+        return None
+    return obj
+
+
+def write_outputs(res: dict[str, Any], out: Path) -> None:
+    """``results.json``, ``BENCH.md`` and (with a simulation section) ``sim_cost.png`` in ``out``,
+    each written atomically."""
+    out = Path(out)
+    write_text(out / "results.json", json.dumps(jsonable(res), indent=1, sort_keys=False) + "\n")
+    if res.get("simulation", {}).get("cases"):
+        plot_simulation(res["simulation"], out / "sim_cost.png")
+    write_text(out / "BENCH.md", render_markdown(res))
+
+
+def plot_simulation(sim: dict[str, Any], path: Path) -> None:
+    """Wall time per simulated second against robots, one line per backend (log-log)."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, ax = plt.subplots(figsize=(6.4, 4.2))
+    by_label: dict[str, list[tuple[int, float]]] = {}
+    for c in sim["cases"]:
+        by_label.setdefault(c["label"], []).append((c["robots"], c["wall_per_sim_s"]))
+    for label, pts in by_label.items():
+        pts.sort()
+        ax.loglog(*zip(*pts, strict=True), marker="o", label=label)
+    ax.axhline(1.0, color="grey", lw=0.8, ls="--", label="real time")
+    ax.set_xlabel("robots (leader + followers)")
+    ax.set_ylabel("wall seconds per simulated second")
+    ax.set_title("Simulation cost against team size (1 ms RK4 steps)")
+    ax.grid(True, which="both", alpha=0.3)
+    ax.legend()
+    fig.tight_layout()
+    write_atomic(path, lambda p: fig.savefig(p, dpi=120))
+    plt.close(fig)
+
+
+# --- BENCH.md
+
+
+def _fmt_t(st: dict[str, Any] | None) -> str:
+    if not st:
+        return "-"
+
+    def one(s: float) -> str:
+        if s >= 1:
+            return f"{s:.2f} s"
+        if s >= 1e-3:
+            return f"{s * 1e3:.2f} ms"
+        return f"{s * 1e6:.1f} us"
+
+    spread = f" [{one(st['q1_s'])}, {one(st['q3_s'])}]" if st["repeats"] > 1 else " (1 run)"
+    return one(st["median_s"]) + spread
+
+
+def _fmt_r(r: float | None) -> str:
+    if r is None:
+        return "-"
+    return f"{r:.3g}x" if r < 100 else f"{r:,.0f}x"
+
+
+def _fmt_e(e: float) -> str:
+    return "0" if e == 0 else f"{e:.1e}"
+
+
+def summary_rows(res: dict[str, Any]) -> list[tuple[str, str, str]]:
+    """``(comparison, ratio, meaning)``: the headline ratios of every section."""
+    rows = []
+    tools = res.get("planning", {}).get("tools", {})
+    for key, what in (("python_control", "python-control point_to_point + eval"),
+                      ("casadi_ipopt", "CasADi/IPOPT multiple shooting"),
+                      ("flatsim_rest_to_rest", "flatsim heading-aware rest_to_rest"),
+                      ("flatsim_optimal", "flatsim optimal.plan (min jerk, IPOPT)")):
+        if tools.get(key, {}).get("ratio_to_flatsim") is not None:
+            rows.append((f"planning: {what} / flatsim eq 47 plan", _fmt_r(tools[key]["ratio_to_flatsim"]),
+                         "time ratio, >1: flatsim faster"))
+    fns = res.get("model", {}).get("functions", {})
+    for name, cases in fns.items():
+        for label in ("numpy_generated", "casadi_loop", "casadi_map", "casadi_c", "casadi_c_dm"):
+            cells = [f"{int(n):,}: {_fmt_r(case[label]['ratio_to_numpy_hand'])}" for n, case in cases.items()
+                     if label in case]
+            if cells:
+                rows.append((f"model `{name}`: {label} / hand-written NumPy, by batch", ", ".join(cells),
+                             "time ratio, 1 = the NumPy floor"))
+    sim = res.get("simulation", {})
+    order = [*sim.get("variants", {}), "solve_ivp"]
+    for c in sorted(sim.get("cases", []), key=lambda c: (c["followers"], order.index(c["label"]))):
+        if c["label"] != c["base"] and c.get("ratio_to_base") is not None:
+            rows.append((f"simulation N={c['followers']}: {c['label']} / {c['base']}", _fmt_r(c["ratio_to_base"]),
+                         f"wall time per simulated second, >1: {c['base']} faster"))
+    return rows
+
+
+def render_markdown(res: dict[str, Any]) -> str:
+    """BENCH.md: machine, the summary of ratios, then one table per comparison."""
+    m = res["machine"]
+    v = m["versions"]
+    lines = [
+        "# flatsim benchmarks",
+        "",
+        f"Generated by `make bench` (`python -m bench`) at {res['generated']}, "
+        f"total {res.get('total_wall_s', 0):.0f} s. All ratios are measured in this one process run; "
+        "absolute times are for information. Times are medians with the interquartile range in brackets.",
+        "",
+        f"Machine: {m['cpu_count']} cores, {m['cpu_model']}, {m['platform']}; Python {m['python']}, "
+        + ", ".join(f"{k} {val}" for k, val in v.items() if val) + f"; {m.get('gcc') or 'no gcc'}; "
+        + (", ".join(f"{k}={val}" for k, val in m["env"].items() if val is not None) or "OPENBLAS_CORETYPE unset")
+        + ".",
+        "",
+        f"Code: commit {str((m.get('code') or {}).get('commit'))[:12]}"
+        + (f" with uncommitted changes to {len(m['code']['uncommitted'])} runtime or bench files"
+           if (m.get("code") or {}).get("uncommitted") else "") + ". Load average (1 min) at the start of "
+        "each section, from other work on the machine: "
+        + ", ".join(f"{k} {v[0]:.2f}" for k, v in res.get("load_average_at_start", {}).items() if v) + ".",
+        "",
+        "## Ratios",
+        "",
+        "| comparison | ratio | meaning |",
+        "|---|---|---|",
+        *[f"| {a} | {b} | {c} |" for a, b, c in summary_rows(res)],
+        "",
+    ]
+    for section, render in (("planning", _md_planning), ("model", _md_model), ("simulation", _md_simulation),
+                            ("tooling", _md_tooling)):
+        if section in res:
+            lines += render(res[section])
+    return "\n".join(lines) + "\n"
+
+
+def _md_planning(p: dict[str, Any]) -> list[str]:
+    labels = {"flatsim_eq47": "flatsim eq 47 quintic (`thesis_plan` + `states`)",
+              "flatsim_rest_to_rest": "flatsim heading-aware `rest_to_rest` + `states`",
+              "flatsim_optimal": "flatsim `optimal.plan` (Bernstein, min jerk, IPOPT) + `states`",
+              "python_control": "python-control `point_to_point` (quintic basis) + `eval`",
+              "casadi_ipopt": "CasADi Opti/IPOPT multiple shooting"}
+    out = ["## 1. Planning: Table 4 rest-to-rest move, T = 15 s", "",
+           f"Plan plus states and inputs at {p['instants']} instants. Endpoint errors: the larger of "
+           "|planned - required| at t = 0 and at t = T, per state (heading difference wrapped to (-pi, pi]); "
+           "both are in results.json.", "",
+           "| tool | time / flatsim | time | x | y | theta | v | omega |", "|---|---|---|---|---|---|---|---|"]
+    for key, e in p["tools"].items():
+        if "time" not in e:
+            out.append(f"| {labels.get(key, key)} | - | {e.get('skipped', '')} | | | | | |")
+            continue
+        ee = e["endpoint_errors"]
+        g = {n: max(ee["start"][n], ee["goal"][n]) for n in STATE_NAMES}
+        out.append(f"| {labels.get(key, key)} | {_fmt_r(e['ratio_to_flatsim'])} | {_fmt_t(e['time'])} | "
+                   + " | ".join(_fmt_e(g[n]) for n in STATE_NAMES) + " |")
+    ip = p["tools"].get("casadi_ipopt", {})
+    pc = p["tools"].get("python_control", {})
+    out += ["", f"IPOPT: {ip.get('intervals')} intervals (one RK4 step each, so its nodes are the "
+            f"{p['instants']} instants), status {ip.get('status')}, {ip.get('iterations')} iterations, "
+            "minimum integral of squared torque on the torque model, every state fixed at both ends.",
+            f"python-control's plan is the same quintic (positions agree with flatsim's to "
+            f"{pc.get('max_position_difference_to_flatsim_m', float('nan')):.1e} m); its heading and yaw rate "
+            "at the rest instants are arctan2 and cross/|F'|^2 of round-off (F' = 0 there), whereas flatsim "
+            "evaluates the exact limits. The eq 47 plan itself is a straight line, so its heading is the "
+            "line's direction (0.32 rad) at both ends: the dissertation's planner does not meet the Table 4 "
+            "headings; `rest_to_rest` does.", ""]
+    return out
+
+
+def _md_model(mdl: dict[str, Any]) -> list[str]:
+    batches = mdl["batches"]
+    out = ["## 2. Model evaluation", "",
+           "Time per call for a batch of robots, ratio to hand-written NumPy of the same formulas (the "
+           "floor). `numpy_generated`: `generated/numpy_model.py`; `numpy_flatsim_model`: the public "
+           "`flatsim.model` wrappers (shape checks included); `casadi_loop`: the generated CasADi Function "
+           "called once per robot from Python (interpreted); `casadi_map`: one call of the Function mapped "
+           "over the batch (`Function.map`, CasADi's virtual machine); `casadi_c`: the same mapped function "
+           "generated as C, compiled with gcc -O3 and loaded with `casadi.external` (generation and "
+           f"compilation once, {mdl.get('compile_s') or 0:.1f} s, not included). These three take NumPy "
+           "arrays in CasADi's column layout (prepared outside the timing) and return NumPy arrays; the "
+           "`_dm` rows are the same calls with `DM` arguments made beforehand and `DM` results, i.e. without "
+           "the NumPy conversions. `max abs diff`: largest difference to `numpy_generated` over the batch.",
+           ""]
+    for name, cases in mdl["functions"].items():
+        out += [f"### `{name}`", "",
+                "| implementation | " + " | ".join(f"ratio @ {n:,}" for n in batches) + " | "
+                + " | ".join(f"time @ {n:,}" for n in batches) + " | max abs diff |",
+                "|---|" + "---|" * (2 * len(batches) + 1)]
+        labels = list(next(iter(cases.values())).keys())
+        for label in labels:
+            cells = [cases[str(n)].get(label) for n in batches]
+            diff = max(c["max_abs_difference"] for c in cells if c)
+            out.append(f"| {label} | " + " | ".join(_fmt_r(c["ratio_to_numpy_hand"]) if c else "-" for c in cells)
+                       + " | " + " | ".join(_fmt_t(c["time"]) if c else "-" for c in cells)
+                       + f" | {_fmt_e(diff)} |")
+        out.append("")
+    return out
+
+
+def _md_simulation(s: dict[str, Any]) -> list[str]:
+    base = next(iter(s["variants"]), "casadi")
+    out = ["## 3. Simulation: formations of N followers on the leader, 1 ms RK4 steps", "",
+           "Flatness-controlled followers on a grid behind the leader (leader topology) over the whole "
+           "Table 4 move (15 s, 15,000 steps), states recorded every 10 ms. `casadi_c`: "
+           "`simulate.run(backend=\"casadi\", compiled=True)` (RK4 under `mapaccum`, compiled to C; the first "
+           "run starts from an empty compile cache); `casadi_vm`: the same in CasADi's virtual machine "
+           "(`compiled=False`); `numpy`: the Python-stepped NumPy backend; `solve_ivp`: scipy RK45 per robot "
+           "(the leader first, then each follower against the leader's dense output) with the same control "
+           "laws, at the tolerances shown, outputs on the same grid, small N only. Wall time is the whole "
+           "`run()` (model build, integration, metrics). Ratios are wall time per simulated second against "
+           f"`{base}` at the same N, medians over the runs (min-max in brackets when repeated). Every number "
+           "is measured; cases that would not fit the time budget are listed as not run, not extrapolated.",
+           "", f"| N followers | backend | ratio to {base} | wall time | runs | robot-steps/s | "
+           "final max error (m) | notes |", "|---|---|---|---|---|---|---|---|"]
+    order = [*s["variants"], "solve_ivp"]
+    for c in sorted(s["cases"], key=lambda c: (c["followers"], order.index(c["label"]))):
+        note = ""
+        if c["label"] == "solve_ivp":
+            diff = c.get("max_position_difference_to_reference_m")
+            note = (f"rtol {c['rtol']:g}, atol {c['atol']:g}, {c['nfev']:,} right-hand-side calls"
+                    + ("" if diff is None else f"; max position difference to {base}: {diff:.1e} m"))
+        elif c["label"].endswith("_c") and c["time"]["repeats"] > 1:
+            note = f"first run {c['time']['first_s']:.2f} s"
+        fe = c.get("final_max_error_m")
+        t = c["time"]
+        wall = f"{t['median_s']:.2f} s" + (f" [{t['min_s']:.2f}-{t['max_s']:.2f}]" if t["repeats"] > 1 else "")
+        out.append(f"| {c['followers']} | {c['label']} | {_fmt_r(c['ratio_to_base'])} | {wall} | {t['repeats']} | "
+                   f"{c['robot_steps_per_s']:,.0f} | {'-' if fe is None else f'{fe:.1e}'} | {note} |")
+    for sk in s.get("skipped", []):
+        out.append(f"| {sk['followers']} | {sk['label']} | - | - | 0 | - | - | {sk['reason']} |")
+    out += ["", "![simulation cost against team size](sim_cost.png)", ""]
+    return out
+
+
+def _md_tooling(t: dict[str, Any]) -> list[str]:
+    if "skipped" in t:
+        return ["## 4. Tooling", "", t["skipped"], ""]
+    out = ["## 4. Tooling", "", "Each run once. `make derive` is timed as its command writing into a "
+           "temporary folder (so `generated/` is not rewritten).", "",
+           "| target | wall time | exit status | command | last line of output |", "|---|---|---|---|---|"]
+    for label, e in t.items():
+        out.append(f"| `{label}` | {_fmt_t(e['time'])} | {e['returncode']} | `{e['command']}` | {e['last_line']} |")
+    return out + [""]
