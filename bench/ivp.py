@@ -12,13 +12,14 @@ from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
-from flatsim import model, planning
+from flatsim import control, model, planning
+from flatsim.backend import NumpyBackend
 
 if TYPE_CHECKING:
     from flatsim.scenarios import Scenario
 
-#: order of the gains expected by ``flatsim.control.flatness_law`` (x: eq 51, y: eq 52)
-GAIN_NAMES = ("rho0_x", "rho1_x", "rho0_y", "rho1_y")
+#: the gains of ``flatsim.control.flatness_law`` (x: eq 51, y: eq 52)
+GAIN_NAMES = control.FLAT_GAINS
 
 
 def _one(value: float) -> np.ndarray:
@@ -49,16 +50,11 @@ def robot_closed_loop(z: np.ndarray, ref: np.ndarray, gains: dict[str, float], e
         ``[x', y', theta', v']`` = ``[v cos theta, v sin theta, omega, u_bar]``.
     jet, heading : ndarray or None
     """
-    # needs flatsim.sim internals: the control law over backend columns (flatsim.control with
-    # the NumPy backend), so the baseline runs exactly flatsim's law; the simulation modules
-    # are being restructured, the import below is the one place to fix.
-    from flatsim import control
-    from flatsim.backend import NumpyBackend
-
+    # the control law over NumPy columns, so the baseline runs exactly flatsim's law
     B = NumpyBackend()
     pose, v = [_one(z[0]), _one(z[1]), _one(z[2])], _one(z[3])
     rows = [[_one(ref[k, 0]), _one(ref[k, 1])] for k in range(4)]
-    fo = control.flatness_law(B, pose, v, rows, [_one(gains[k]) for k in GAIN_NAMES], _one(epsilon))
+    fo = control.flatness_law(B, pose, v, rows, {k: _one(gains[k]) for k in GAIN_NAMES}, _one(epsilon))
     rate = [z[3] * math.cos(z[2]), z[3] * math.sin(z[2]), fo.omega[0], fo.u_bar[0]]
     if not broadcast:
         return rate, None, None

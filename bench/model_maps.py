@@ -73,13 +73,8 @@ HAND = {"dynamics": hand_dynamics, "flat_to_state": hand_flat_to_state, "state_t
 def generated_numpy(name: str) -> Callable[..., Any]:
     """The generated NumPy function ``name`` itself, without the :mod:`flatsim.model` wrapper
     (the ``numpy_generated`` row measures the emitted code, the ``numpy_flatsim_model`` row the
-    wrapper's shape checks on top). The one place this program reads ``generated/``
-    directly: it imports the committed stage output from the repository root (the
-    ``generated`` folder, also installed as ``flatsim._generated``), never a private flatsim name.
-    """
-    from generated import numpy_model
-
-    return getattr(numpy_model, name)
+    wrapper's shape checks on top), from the model's one entry point."""
+    return model.numpy_functions()[name]
 
 
 # --- inputs and outputs in both layouts
