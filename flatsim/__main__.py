@@ -1,26 +1,32 @@
-"""Command line: ``python -m flatsim simulate --scenario thesis --out results``.
+"""Command line: ``flatsim simulate --scenario thesis --out results`` (or ``python -m flatsim ...``).
 
 Subcommands
 -----------
 simulate   run a scenario, write metrics.json, timeseries.npz, figures, formation.gif, REPORT.md
+compare    several result folders side by side in one Markdown report
 animate    animate a result folder into a GIF (or MP4 with ffmpeg)
 scenarios  list the shipped scenarios
 check      compare the generated NumPy and CasADi maps on random inputs
 sweep      run a sweep (grid or seeded random) of a scenario: table, plots, summary
+
+Every error in the user's input is one line on stderr naming the field or flag, exit status 2.
 """
 
 from __future__ import annotations
 
 import argparse
-import os
 import sys
 import time
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import numpy as np
 
+if TYPE_CHECKING:
+    from flatsim.simulate import Result
 
-def save_timeseries(result, path: Path) -> None:
+
+def save_timeseries(result: Result, path: Path) -> None:
     """Compact time series: one ``.npz`` (float32 beyond 50 robots), written atomically."""
     from flatsim.io import write_atomic
 
@@ -37,15 +43,16 @@ def save_timeseries(result, path: Path) -> None:
     write_atomic(path, lambda p: np.savez_compressed(p, **arrays))
 
 
-def _simulate(args) -> int:
-    from flatsim import metrics, plots, report, scenarios, simulate
+def _simulate(args: argparse.Namespace) -> int:
+    from flatsim import metrics, plots, postprocess, report, scenarios, simulate
     from flatsim.io import write_json, write_text
 
     sc = scenarios.load(args.scenario)  # validate before anything is written
-    start = time.perf_counter()
-    result = simulate.run(sc, backend=args.backend)
-    elapsed = time.perf_counter() - start
     out = Path(args.out)
+    others = report.load_results(args.compare, out, flag="--compare")
+    start = time.perf_counter()
+    result = postprocess.attach(simulate.run(sc, backend=args.backend))  # + Table 4 at rest, torque plant
+    elapsed = time.perf_counter() - start
     figures = [] if args.no_figures else plots.all_figures(result, out)
     write_json(out / "metrics.json", result.metrics)
     save_timeseries(result, out / "timeseries.npz")
@@ -60,8 +67,8 @@ def _simulate(args) -> int:
     if not args.no_animation:
         notes.append("Animation: [formation.gif](formation.gif).")
     text = report.render(result, figures, notes)
-    if args.compare:
-        text += _comparison(result.metrics, out, [Path(d) for d in args.compare])
+    if others:
+        text += "\n" + report.comparison([(".", result.metrics), *others], out, title="## Side by side: {names}")
     write_text(out / "REPORT.md", text)
     flat = result.metrics["controllers"].get(result.primary, {})
     for robot, m in flat.items():
@@ -71,28 +78,17 @@ def _simulate(args) -> int:
     return 0
 
 
-def _comparison(metrics: dict, out: Path, others: list[Path]) -> str:
-    """A side-by-side section of this result and other result folders (``--compare``)."""
-    import json
+def _compare(args: argparse.Namespace) -> int:
+    from flatsim import report
+    from flatsim.io import write_text
 
-    from flatsim import corrected, scenarios
-
-    entries = [(".", metrics)]
-    for d in others:
-        path = d / "metrics.json"
-        if not path.exists():
-            raise scenarios.ScenarioError(f"--compare: {path} does not exist (simulate that scenario first)")
-        rel = os.path.relpath(d.resolve(), out.resolve())
-        entries.append((Path(rel).as_posix(), json.loads(path.read_text())))
-    text = corrected.side_by_side(entries).replace("# Results:", "## Side by side:", 1)
-    for _, m in entries[1:]:
-        name = f"{m.get('scenario', 'scenario')}_torque_plant.png"
-        if corrected.torque_figure(m, out / name):
-            text += f"\n### {m.get('scenario')}: leader on the torque plant\n\n![torque plant]({name})\n"
-    return "\n" + text
+    out = Path(args.out)
+    write_text(out, report.comparison(report.load_results(args.dirs, out.parent), out.parent))
+    print(f"wrote {out}")
+    return 0
 
 
-def _animate(args) -> int:
+def _animate(args: argparse.Namespace) -> int:
     from flatsim.animate import animate
 
     path = animate(Path(args.result_dir), Path(args.out), args.controller, args.frames)
@@ -100,14 +96,14 @@ def _animate(args) -> int:
     return 0
 
 
-def _scenarios(args) -> int:
+def _scenarios(args: argparse.Namespace) -> int:
     from flatsim import scenarios
 
     print("\n".join(scenarios.available()))
     return 0
 
 
-def _check(args) -> int:
+def _check(args: argparse.Namespace) -> int:
     from flatsim.checks import numpy_vs_casadi
 
     worst = numpy_vs_casadi(samples=args.samples, seed=args.seed)
@@ -120,14 +116,15 @@ def _check(args) -> int:
     return 0
 
 
-def _sweep(args) -> int:
+def _sweep(args: argparse.Namespace) -> int:
     from flatsim import sweep
 
     return sweep.cli(args)
 
 
 def main(argv: list[str] | None = None) -> int:
-    parser = argparse.ArgumentParser(prog="python -m flatsim", description="flatness-based team simulation")
+    """``flatsim SUBCOMMAND ...``: the exit status (0, 1 for a failed check, 2 for bad input)."""
+    parser = argparse.ArgumentParser(prog="flatsim", description="flatness-based team simulation")
     sub = parser.add_subparsers(dest="command", required=True)
     p = sub.add_parser("simulate", help="run a scenario")
     p.add_argument("--scenario", default="thesis", help="shipped scenario name or path to a TOML file")
@@ -138,6 +135,10 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--compare", nargs="*", default=[], metavar="DIR",
                    help="result folders to show side by side in REPORT.md")
     p.set_defaults(func=_simulate)
+    p = sub.add_parser("compare", help="several result folders side by side in one report")
+    p.add_argument("dirs", nargs="+", metavar="DIR", help="result folders written by `flatsim simulate`")
+    p.add_argument("--out", required=True, help="Markdown report to write (torque-plant figures beside it)")
+    p.set_defaults(func=_compare)
     p = sub.add_parser("animate", help="animate a result folder")
     p.add_argument("result_dir", help="folder written by simulate")
     p.add_argument("--out", default="formation.gif", help="output .gif (or .mp4 with ffmpeg)")
@@ -161,14 +162,9 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--no-progress", action="store_true", help="no progress bar on stderr")
     p.set_defaults(func=_sweep)
     args = parser.parse_args(argv)
-    from flatsim.scenarios import ScenarioError
-
     try:
         return args.func(args)
-    except ScenarioError as exc:
-        print(f"error: {exc}", file=sys.stderr)
-        return 2
-    except ValueError as exc:
+    except ValueError as exc:  # flatsim.scenarios.ScenarioError and every other input error
         print(f"error: {exc}", file=sys.stderr)
         return 2
 

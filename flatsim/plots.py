@@ -1,7 +1,8 @@
 """Figures of the dissertation (Figures 10-33) and an overview of the formation.
 
 Each function draws one PNG; :func:`all_figures` writes every figure the simulated
-controllers allow and returns ``[(file name, title)]`` for the report.
+controllers allow and returns ``[(file name, title)]`` for the report;
+:func:`torque_figure` draws the post-step's torque-plant runs from a ``metrics`` mapping.
 """
 
 from __future__ import annotations
@@ -16,6 +17,7 @@ import numpy as np  # noqa: E402
 
 from flatsim import model  # noqa: E402
 from flatsim.io import write_atomic  # noqa: E402
+from flatsim.postprocess import KEY as POSTPROCESS_KEY  # noqa: E402
 
 STYLE = {
     "open_loop": dict(color="tab:gray", label="open loop"),
@@ -234,3 +236,28 @@ def all_figures(result, out: Path) -> list[tuple[str, str]]:
     add("overview_formation.png", f"Overview: the formation under {result.primary} control",
         lambda p, t: overview_figure(result, result.primary, p, t))
     return figs
+
+
+def torque_figure(metrics: dict, path: Path) -> bool:
+    """Wheel torques and position errors of a scenario's torque-plant runs (``False``: it has none).
+
+    Reads ``metrics["corrected"]["torque_level"]["runs"]`` (:func:`flatsim.postprocess.torque_plant_runs`):
+    the torque-level flatness law and the kinematic cascade on the torque plant (eqs 3-4).
+    """
+    runs = metrics.get(POSTPROCESS_KEY, {}).get("torque_level", {}).get("runs", {})
+    if not runs:
+        return False
+    fig, (ax_t, ax_e) = plt.subplots(2, 1, figsize=(8, 6), sharex=True)
+    for name, s in runs.items():
+        ts = s["torque_series"]
+        (line,) = ax_t.plot(ts["time"], ts["tau_r"], label=f"{name} tau_r")
+        ax_t.plot(ts["time"], ts["tau_l"], "--", color=line.get_color(), label=f"{name} tau_l")
+        ax_e.semilogy(ts["time"], np.maximum(ts["position_error"], 1e-16), color=line.get_color(), label=name)
+    ax_t.set_ylabel("wheel torque (N m)")
+    ax_e.set_ylabel("|F - F_ref| (m)")
+    ax_e.set_xlabel("t (s)")
+    ax_t.legend(fontsize=7, ncol=2)
+    ax_e.legend(fontsize=7)
+    ax_t.set_title(f"{metrics.get('scenario', '')}: leader on the torque plant")
+    _save(fig, path)
+    return True

@@ -149,12 +149,25 @@ def test_metrics_layout(thesis):
 
 def test_cli_writes_results(tmp_path):
     out = tmp_path / "res"
+    other = tmp_path / "other"
+    other.mkdir()
+    (other / "metrics.json").write_text(json.dumps({"scenario": "other", "controllers": {}}))
     proc = subprocess.run([sys.executable, "-m", "flatsim", "simulate", "--scenario", "thesis", "--out", str(out),
-                           "--no-figures"], capture_output=True, text=True, timeout=300)
+                           "--no-figures", "--compare", str(other)], capture_output=True, text=True, timeout=300)
     assert proc.returncode == 0, proc.stderr
     m = json.loads((out / "metrics.json").read_text())
     assert m["scenario"] == "thesis"
     assert (out / "REPORT.md").exists() and (out / "timeseries.npz").exists()
+    # the CLI's post-step: eq 47's quintic rests on the start-goal line, not on Table 4's heading 0
+    plan = m["corrected"]["plan"]
+    assert m["corrected"]["planner"] == "quintic" and "torque_level" not in m["corrected"]
+    for end in ("start", "goal"):
+        assert plan[end]["heading"] == pytest.approx(PLAN_HEADING, abs=1e-9)
+        assert plan[end]["requested_heading"] == 0.0
+    report = (out / "REPORT.md").read_text()
+    assert "## Plan boundary conditions (Table 4)" in report
+    assert "## Side by side: `thesis` and `other`\n" in report
+    assert "[`thesis`](./REPORT.md) | [`other`](../other/REPORT.md) |" in report
 
 
 @pytest.mark.parametrize(
