@@ -1,4 +1,4 @@
-"""Animation of a simulated formation: ``python -m flatsim animate RESULT_DIR --out formation.gif``.
+"""Animation of a simulated formation: ``flatsim animate RESULT_DIR --out formation.gif``.
 
 Reads ``timeseries.npz`` written by ``simulate``; draws every robot's body with its heading,
 its trail, the leader's plan and the time. GIF through Pillow (a Matplotlib dependency);
@@ -24,7 +24,7 @@ def load_timeseries(result_dir: Path) -> dict:
     """``timeseries.npz`` of a result folder as a dict of arrays."""
     path = Path(result_dir) / "timeseries.npz"
     if not path.exists():
-        raise ValueError(f"RESULT_DIR: no timeseries.npz in {result_dir} (run `python -m flatsim simulate` first)")
+        raise ValueError(f"RESULT_DIR: no timeseries.npz in {result_dir} (run `flatsim simulate --out DIR` first)")
     with np.load(path) as data:
         return {k: data[k] for k in data.files}
 

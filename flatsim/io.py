@@ -1,4 +1,8 @@
-"""Atomic writes: a result file is either the old one or the complete new one."""
+"""Atomic writes: a result file is either the old one or the complete new one.
+
+The one writer of the runtime: every result, report, figure and table of :mod:`flatsim`
+goes through :func:`write_atomic` (``derive/`` keeps its own, as it may not import flatsim).
+"""
 
 from __future__ import annotations
 
@@ -7,6 +11,7 @@ import os
 import tempfile
 from collections.abc import Callable
 from pathlib import Path
+from typing import Any
 
 
 def write_atomic(path: Path, writer: Callable[[Path], None]) -> None:
@@ -29,6 +34,6 @@ def write_text(path: Path, text: str) -> None:
     write_atomic(path, lambda p: p.write_text(text))
 
 
-def write_json(path: Path, data) -> None:
+def write_json(path: Path, data: Any) -> None:
     """Write ``data`` as indented JSON atomically (NaN is not allowed)."""
     write_text(path, json.dumps(data, indent=2, allow_nan=False) + "\n")
