@@ -10,7 +10,8 @@ stays light):
 - :mod:`flatsim.control`: the control laws (flatness eqs 49-56/62-66, PID eq 68).
 - :mod:`flatsim.scenarios`: scenario files and :func:`~flatsim.scenarios.formation`.
 - :mod:`flatsim.simulate`: :func:`~flatsim.simulate.run` a scenario (machinery in :mod:`flatsim.sim`).
-- :mod:`flatsim.metrics`, :mod:`flatsim.report`, :mod:`flatsim.plots`, :mod:`flatsim.animate`: results.
+- :mod:`flatsim.metrics`, :mod:`flatsim.report`, :mod:`flatsim.plots`, :mod:`flatsim.animate`: results;
+  :mod:`flatsim.postprocess`: optional post-steps of a run (plan boundary facts, torque-plant leader).
 - :mod:`flatsim.torque_control`: torque-level flatness control on the full dynamic model.
 - :mod:`flatsim.formations`, :mod:`flatsim.sweep`, :mod:`flatsim.interop`, :mod:`flatsim.optimal`,
   :mod:`flatsim.integrate`, :mod:`flatsim.angles`, :mod:`flatsim.thesis`, :mod:`flatsim.checks`.
@@ -26,8 +27,8 @@ from flatsim.params import RobotParams
 __version__ = "0.2.0"
 
 _MODULES = ("angles", "animate", "checks", "control", "formations", "integrate", "interop", "metrics", "model",
-            "optimal", "params", "planning", "plots", "report", "scenarios", "sim", "simulate", "sweep", "thesis",
-            "torque_control")
+            "optimal", "params", "planning", "plots", "postprocess", "report", "scenarios", "sim", "simulate",
+            "sweep", "thesis", "torque_control")
 
 __all__ = ["RobotParams", "__version__", *_MODULES]
 

@@ -234,3 +234,11 @@ def _to_toml(data: dict) -> str:
         else:
             lines.append(f"{k} = {value(v)}")
     return "\n".join(lines) + "\n\n" + "\n\n".join(tables) + "\n"
+
+
+def test_run_has_no_scenario_specific_post_step():
+    """``run()`` simulates and measures; the plan-boundary/torque-plant facts are a CLI post-step."""
+    sc = from_mapping({"name": "short", "duration": 1.0, "dt": 0.01, "controllers": ["flatness"],
+                       "leader": {"start": [0.0, 0.0, 0.0], "goal": [0.3, 0.1, 0.0],
+                                  "flatness": {"rho0_x": 2.0, "rho1_x": 1.0, "rho0_y": 9.0, "rho1_y": 6.0}}})
+    assert "corrected" not in simulate.run(sc, backend="numpy").metrics

@@ -91,12 +91,7 @@ def run(scenario: Scenario | str, backend: str = "casadi", compiled: bool | None
         rec = integrate_casadi(loop, X0, plan_jets, nominal, compiled, delayed)
     else:
         rec = integrate_numpy(loop, X0, plan_jets, nominal, delayed)
-    result = collect(sc, team, plan, rec.steps * loop.h, rec.X, rec.aux)
-    from flatsim.corrected import extras
-
-    # plan boundary facts (Table 4) and, with [torque_level], the leader on the torque plant
-    result.metrics["corrected"] = extras(result, sc.torque_level)
-    return result
+    return collect(sc, team, plan, rec.steps * loop.h, rec.X, rec.aux)
 
 
 def delayed_leader_broadcast(sc: Scenario, loop: ClosedLoop, X0: np.ndarray, plan: FlatTrajectory,
