@@ -25,16 +25,24 @@ line's direction, the blind spot :func:`flatsim.planning.rest_to_rest` removes.
 
 from __future__ import annotations
 
+from collections.abc import Sequence
+from types import ModuleType
+from typing import Any
+
 import numpy as np
+from numpy.typing import ArrayLike, NDArray
 
 from flatsim import control, model
 from flatsim.backend import NumpyBackend
-from flatsim.params import RobotParams
+from flatsim.model import ParamsLike
 
 MODELS = ("torque", "kinematic")
 
+#: float64 arrays: states, inputs, flags
+FloatArray = NDArray[np.float64]
 
-def _require_control():
+
+def _require_control() -> tuple[ModuleType, ModuleType]:
     try:
         import control as ct
         from control import flatsys
@@ -43,14 +51,14 @@ def _require_control():
     return ct, flatsys
 
 
-def _flag_rows(zflag, rows: int) -> np.ndarray:
+def _flag_rows(zflag: Sequence[ArrayLike], rows: int) -> FloatArray:
     z = [np.asarray(zi, dtype=float).reshape(-1) for zi in zflag]
     if len(z) != 2 or any(len(zi) < rows for zi in z):
         raise ValueError(f"zflag: expected 2 flat outputs with >= {rows} derivatives each")
     return np.stack([z[0][:rows], z[1][:rows]], axis=-1)  # (rows, 2)
 
 
-def torque_forward(x, u, params=None) -> np.ndarray:
+def torque_forward(x: ArrayLike, u: ArrayLike, params: ParamsLike | None = None) -> FloatArray:
     """Rows ``F..F'''`` ``(4, 2)`` of the extended torque model at state ``x`` (6,), input ``u`` (2,)."""
     p = model.params_array(params)
     x, u = np.asarray(x, dtype=float), np.asarray(u, dtype=float)
@@ -64,7 +72,7 @@ def torque_forward(x, u, params=None) -> np.ndarray:
     return np.vstack([rows, third])
 
 
-def torque_reverse(rows, params=None) -> tuple[np.ndarray, np.ndarray]:
+def torque_reverse(rows: ArrayLike, params: ParamsLike | None = None) -> tuple[FloatArray, FloatArray]:
     """State ``(6,)`` and input ``(2,)`` of the extended torque model from rows ``F..F'''``."""
     p = model.params_array(params)
     rows = np.asarray(rows, dtype=float)
@@ -74,13 +82,13 @@ def torque_reverse(rows, params=None) -> tuple[np.ndarray, np.ndarray]:
     return np.append(state, rates[0]), np.array([a_dot, rates[1]])
 
 
-def torques(x, u, params=None) -> np.ndarray:
+def torques(x: ArrayLike, u: ArrayLike, params: ParamsLike | None = None) -> FloatArray:
     """Wheel torques ``[tau_r, tau_l]`` of the extended torque model at ``(x, u)``."""
     x, u = np.asarray(x, dtype=float), np.asarray(u, dtype=float)
     return model.inverse_dynamics(x[..., :5], np.stack([x[..., 5], u[..., 1]], axis=-1), model.params_array(params))
 
 
-def to_flatsys(params: RobotParams | None = None, *, kind: str = "torque", name: str = "flatsim"):
+def to_flatsys(params: ParamsLike | None = None, *, kind: str = "torque", name: str = "flatsim") -> Any:
     """A ``control.flatsys.FlatSystem`` whose forward/reverse maps are the generated ones.
 
     Parameters
@@ -99,30 +107,30 @@ def to_flatsys(params: RobotParams | None = None, *, kind: str = "torque", name:
     p = model.params_array(params)
     if kind == "torque":
 
-        def forward(x, u, params=None):
+        def forward(x: ArrayLike, u: ArrayLike, params: object = None) -> list[FloatArray]:
             rows = torque_forward(x, u, p)
             return [rows[:, 0], rows[:, 1]]
 
-        def reverse(zflag, params=None):
+        def reverse(zflag: Sequence[ArrayLike], params: object = None) -> tuple[FloatArray, FloatArray]:
             return torque_reverse(_flag_rows(zflag, 4), p)
 
-        def update(t, x, u, params=None):
-            x, u = np.asarray(x, dtype=float), np.asarray(u, dtype=float)
-            tau = torques(x, u, p)
-            return np.append(model.dynamics(x[:5], tau, p), u[0])
+        def update(t: float, x: ArrayLike, u: ArrayLike, params: object = None) -> FloatArray:
+            xa, ua = np.asarray(x, dtype=float), np.asarray(u, dtype=float)
+            tau = torques(xa, ua, p)
+            return np.append(model.dynamics(xa[:5], tau, p), ua[0])
 
         return flatsys.FlatSystem(forward, reverse, update, inputs=["a_dot", "omega_dot"], outputs=["x", "y"],
                                   states=["x", "y", "theta", "v", "omega", "a"], name=name)
 
-    def kin_forward(x, u, params=None):
+    def kin_forward(x: ArrayLike, u: ArrayLike, params: object = None) -> list[FloatArray]:
         rows = model.kin_state_to_flat(np.asarray(x, dtype=float), np.asarray(u, dtype=float))
         return [rows[:, 0], rows[:, 1]]
 
-    def kin_reverse(zflag, params=None):
+    def kin_reverse(zflag: Sequence[ArrayLike], params: object = None) -> tuple[FloatArray, FloatArray]:
         state, inputs = model.kin_flat_to_state(_flag_rows(zflag, 3))
         return state, inputs
 
-    def kin_update(t, x, u, params=None):
+    def kin_update(t: float, x: ArrayLike, u: ArrayLike, params: object = None) -> FloatArray:
         return model.kin_dynamics(np.asarray(x, dtype=float), np.asarray(u, dtype=float))
 
     return flatsys.FlatSystem(kin_forward, kin_reverse, kin_update, inputs=["u_bar", "omega"], outputs=["x", "y"],

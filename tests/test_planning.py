@@ -6,19 +6,24 @@ dense grids, scaling laws), not a value recorded from the code's own output.
 
 from __future__ import annotations
 
+import ast
+import pathlib
+
 import numpy as np
 import pytest
 from hypothesis import assume, given, settings
 from hypothesis import strategies as st
 
-from flatsim import RobotParams, model
+import flatsim.optimal
+from flatsim import RobotParams, angles, model
 from flatsim import planning as pl
 
 from conftest import random_flat
 
 
 def wrap(a):
-    return (np.asarray(a) + np.pi) % (2 * np.pi) - np.pi
+    """Independent reference wrap to (-pi, pi]: the argument of the unit complex number."""
+    return np.angle(np.exp(1j * np.asarray(a, dtype=float)))
 
 
 coord = st.floats(-5, 5, allow_nan=False)
@@ -299,3 +304,87 @@ def test_flat_trajectory_validation_and_random_jets(rng):
         want_x, want_tau = model.flat_to_state(np.stack([jet_a, jet_b]))
         np.testing.assert_allclose(x, want_x, atol=1e-9)
         np.testing.assert_allclose(tau, want_tau, atol=1e-9)
+
+
+# ---------------------------------------------------------------------------------------
+# the one angle convention, (-pi, pi]
+
+
+def test_wrap_angle_convention_at_the_edges():
+    w = angles.wrap_angle
+    assert pl.wrap_angle is w  # planning re-exports the one wrap, it has none of its own
+    assert w(np.pi) == np.pi and w(-np.pi) == np.pi and w(3 * np.pi) == np.pi and w(-3 * np.pi) == np.pi
+    assert w(1e-3 - np.pi) == 1e-3 - np.pi  # inside the interval: unchanged, bit for bit
+    above = np.nextafter(np.pi, 4.0)  # (pi - above) mod 2 pi rounds up to 2 pi here
+    assert -np.pi < w(above) <= np.pi and abs(np.sin(w(above)) - np.sin(above)) < 1e-15
+    assert w(2 * np.pi) == 0.0 and w(0.0) == 0.0
+    assert isinstance(w(0.5), np.floating) and w(np.zeros((2, 3))).shape == (2, 3)
+    assert np.isnan(w(np.nan))
+
+
+@settings(max_examples=200, deadline=None)
+@given(a=st.floats(-1e4, 1e4, allow_nan=False))
+def test_wrap_angle_lies_in_the_half_open_interval_and_keeps_the_direction(a):
+    got = angles.wrap_angle(a)
+    assert -np.pi < got <= np.pi
+    # same direction: cos and sin agree (to the rounding of a at this magnitude)
+    assert abs(np.cos(got) - np.cos(a)) < 1e-12 * max(1.0, abs(a))
+    assert abs(np.sin(got) - np.sin(a)) < 1e-12 * max(1.0, abs(a))
+
+
+def test_wrap_angle_on_random_arrays(rng):
+    a = rng.uniform(-50, 50, 10000)
+    got = angles.wrap_angle(a)
+    assert np.all(got > -np.pi) and np.all(got <= np.pi)
+    np.testing.assert_allclose(got, wrap(a), atol=1e-12)
+    inside = np.abs(a) < np.pi
+    np.testing.assert_array_equal(got[inside], a[inside])
+
+
+def test_reversing_along_plus_x_reports_heading_pi_not_minus_pi():
+    # the robot faces -x while it backs up towards +x: its heading is pi in (-pi, pi]
+    traj = pl.rest_to_rest((1.0, 1.0, np.pi), (3.0, 1.0, np.pi), 5.0)
+    assert traj.gear[0] == -1
+    state, _ = traj.states(np.linspace(0, 5, 51))
+    np.testing.assert_allclose(state[:, 2], np.pi, atol=1e-12)
+    assert np.all(state[:, 2] > -np.pi) and np.all(state[:, 2] <= np.pi)
+
+
+# ---------------------------------------------------------------------------------------
+# the planner registry and the package's public surface
+
+
+def test_plan_between_uses_the_registry_and_the_plan_start():
+    start, goal = (0.0, 0.0, 0.0), (1.5, 0.5, 0.0)
+    assert set(pl.PLANNERS) == {"quintic", "rest_to_rest"}
+    quint = pl.plan_between("quintic", start, goal, 15.0, plan_start=(0.2, -0.1))
+    # eq 47 between rest positions: F(0) = plan_start, F(T) = goal, heading of the chord
+    jet = quint.eval(np.array([0.0, 15.0]), 2)
+    np.testing.assert_allclose(jet[:, 0], [[0.2, -0.1], [1.5, 0.5]], atol=1e-12)
+    np.testing.assert_allclose(jet[:, 1:], 0, atol=1e-12)
+    heading = quint.states(np.array([7.5]))[0][0, 2]
+    assert heading == pytest.approx(np.arctan2(0.6, 1.3), abs=1e-12)
+    r2r = pl.plan_between("rest_to_rest", np.array([0.0, 0.0, 0.4]), goal, 10.0)
+    endpoint_facts(r2r, np.array([0.0, 0.0, 0.4]), np.array(goal))
+    with pytest.raises(ValueError, match="^planner: unknown planner 'spline'"):
+        pl.plan_between("spline", start, goal, 10.0)
+
+
+def test_optimal_is_one_module_reached_two_ways():
+    assert flatsim.optimal.plan is pl.optimal.plan and flatsim.optimal.solve is pl.optimal.solve
+    assert set(flatsim.optimal.__all__) <= set(dir(pl.optimal))
+    assert set(pl.__all__) <= set(dir(pl))
+
+
+def test_no_private_name_crosses_a_planning_module():
+    """Modules of flatsim.planning import only public names from each other (the package's
+    own helpers live in ``_common``), and nothing outside the package imports ``_common``."""
+    root = pathlib.Path(pl.__file__).parent
+    for path in root.glob("*.py"):
+        for node in ast.walk(ast.parse(path.read_text())):
+            if isinstance(node, ast.ImportFrom) and node.module and node.module.startswith("flatsim"):
+                private = [a.name for a in node.names if a.name.startswith("_")]
+                assert not private, f"{path.name} imports {private} from {node.module}"
+    for path in root.parent.rglob("*.py"):
+        if root not in path.parents:
+            assert "planning._common" not in path.read_text(), path
