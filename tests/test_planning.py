@@ -374,6 +374,9 @@ def test_optimal_is_one_module_reached_two_ways():
     assert flatsim.optimal.plan is pl.optimal.plan and flatsim.optimal.solve is pl.optimal.solve
     assert set(flatsim.optimal.__all__) <= set(dir(pl.optimal))
     assert set(pl.__all__) <= set(dir(pl))
+    # no public name shadows a submodule (``import flatsim.planning.X as m`` would bind the name)
+    for path in pathlib.Path(pl.__file__).parent.glob("[a-z]*.py"):
+        assert path.stem not in set(pl.__all__) - {"optimal"}, path.stem
 
 
 def test_no_private_name_crosses_a_planning_module():

@@ -14,7 +14,7 @@ Modules, one concept each
     The dissertation's eq 47 (:func:`quintic`, :func:`thesis_plan`, :func:`eq47_matrix`,
     :func:`polynomial_coefficients`) and :func:`hermite` (degree ``2k + 1``, ``k = 2`` is eq 47).
     Rest-to-rest they give a straight line, so the heading at rest is the line's direction.
-:mod:`~flatsim.planning.rest_to_rest`
+:mod:`~flatsim.planning.heading_aware`
     Heading-aware :func:`rest_to_rest` and :func:`chain` (e.g. forward then reverse).
 :mod:`~flatsim.planning.limits`
     :func:`check_limits` (maxima of ``|v|``, ``|omega|``, wheel speeds and torques, dense
@@ -29,6 +29,7 @@ Headings are wrapped with :func:`flatsim.angles.wrap_angle`, to ``(-pi, pi]``.
 
 from flatsim.angles import wrap_angle
 from flatsim.planning import optimal
+from flatsim.planning.heading_aware import CUSP_TOL, TIME_LAW, chain, rest_to_rest
 from flatsim.planning.limits import (
     QUANTITIES,
     SCALING_POWER,
@@ -41,7 +42,6 @@ from flatsim.planning.limits import (
 )
 from flatsim.planning.polynomial import eq47_matrix, hermite, polynomial_coefficients, quintic, thesis_plan
 from flatsim.planning.registry import PLANNERS, Planner, plan_between
-from flatsim.planning.rest_to_rest import CUSP_TOL, TIME_LAW, chain, rest_to_rest
 from flatsim.planning.trajectory import REST_TOL, FlatTrajectory, reverse_branch, taylor_shift
 
 __all__ = [

@@ -41,8 +41,8 @@ from numpy.typing import ArrayLike
 from flatsim import model
 from flatsim.model import ParamsLike
 from flatsim.planning._common import FloatArray, as_pose, check_duration
+from flatsim.planning.heading_aware import rest_to_rest
 from flatsim.planning.limits import Limits, LimitsLike
-from flatsim.planning.rest_to_rest import rest_to_rest
 from flatsim.planning.trajectory import FlatTrajectory
 
 #: quadratic costs in the control points (a torque-squared cost on the constraint grid was

@@ -2,7 +2,7 @@
 
 :func:`quintic` / :func:`thesis_plan` are eq 47: independent quintics per flat output.
 Rest-to-rest they give a straight line, so the heading at rest is the line's direction,
-not the requested one (see :mod:`flatsim.planning.rest_to_rest` for the fix).
+not the requested one (see :mod:`flatsim.planning.heading_aware` for the fix).
 :func:`hermite` matches ``F .. F^(k)`` at both ends with a polynomial of degree ``2k + 1``
 (``k = 2`` is eq 47).
 """

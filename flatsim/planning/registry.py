@@ -13,8 +13,8 @@ from typing import TypeAlias
 import numpy as np
 from numpy.typing import ArrayLike
 
+from flatsim.planning.heading_aware import rest_to_rest
 from flatsim.planning.polynomial import thesis_plan
-from flatsim.planning.rest_to_rest import rest_to_rest
 from flatsim.planning.trajectory import FlatTrajectory
 
 #: ``(start_pose, goal_pose, duration) -> FlatTrajectory``, poses ``(x, y, theta)``
