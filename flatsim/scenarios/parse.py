@@ -1,0 +1,259 @@
+"""Scenario files: TOML -> :class:`~flatsim.scenarios.types.Scenario`, validated field by field.
+
+``load("thesis")`` loads a scenario shipped with the package; ``load("path/to.toml")`` a
+user's file. Every problem raises :class:`ScenarioError` with one line naming the field
+(:mod:`flatsim.schema`). Defaults are those of the dataclass fields.
+"""
+
+from __future__ import annotations
+
+import math
+import tomllib
+from importlib import resources
+from pathlib import Path
+from typing import Any
+
+from flatsim import planning
+from flatsim.params import RobotParams
+from flatsim.scenarios.formation_table import expand_formation
+from flatsim.scenarios.types import (
+    CONTROLLERS,
+    DEFAULT_DT,
+    DISTURBANCES,
+    FLATNESS_GAINS,
+    LEADER_CONTROLLERS,
+    PID_GAINS,
+    PLANTS,
+    Follower,
+    Leader,
+    Perturbations,
+    Scenario,
+    ScenarioError,
+    TorqueLevel,
+)
+from flatsim.schema import Table, default_of, is_number
+
+PACKAGE = "flatsim.scenarios"
+
+
+def available() -> list[str]:
+    """Names of the scenarios shipped with the package."""
+    return sorted(p.name[:-5] for p in resources.files(PACKAGE).iterdir() if p.name.endswith(".toml"))
+
+
+def shipped_mapping(name: str) -> dict[str, Any]:
+    """The parsed TOML of the shipped scenario ``name`` (a fresh mapping, free to edit)."""
+    if name not in available():
+        raise ScenarioError(f"scenario: unknown scenario {name!r} (shipped: {', '.join(available())})")
+    return tomllib.loads(resources.files(PACKAGE).joinpath(f"{name}.toml").read_text())
+
+
+def load(name_or_path: str | Path) -> Scenario:
+    """Load a shipped scenario by name, or a TOML file by path.
+
+    Raises
+    ------
+    ScenarioError
+        Unknown name, unreadable file, invalid TOML, or any invalid field.
+    """
+    text, source = _read(name_or_path)
+    try:
+        data = tomllib.loads(text)
+    except tomllib.TOMLDecodeError as exc:
+        raise ScenarioError(f"{source}: invalid TOML: {exc}") from None
+    return from_mapping(data, source=source)
+
+
+def _read(name_or_path: str | Path) -> tuple[str, str]:
+    key = str(name_or_path)
+    if key in available():
+        return resources.files(PACKAGE).joinpath(f"{key}.toml").read_text(), key
+    path = Path(key)
+    if path.suffix != ".toml" and not path.exists():
+        raise ScenarioError(f"scenario: unknown scenario {key!r} (shipped: {', '.join(available())}; or a .toml path)")
+    try:
+        return path.read_text(), str(path)
+    except OSError as exc:
+        raise ScenarioError(f"scenario: cannot read {path}: {exc.strerror}") from None
+
+
+def _gains(t: Table, key: str, names: tuple[str, ...], required: bool) -> dict[str, float]:
+    """A gains table (every name required) of ``t[key]``; ``{}`` when absent and not needed."""
+    if key not in t:
+        t.get(key, "any")
+        if required:
+            raise t.fail(key, f"required gains are missing ({', '.join(names)})")
+        return {}
+    g = t.table(key)
+    out = {n: g.get(n, "number", required=True) for n in names}
+    g.done()
+    return out
+
+
+def _leader(top: Table) -> Leader:
+    t = top.table("leader", required=True)
+    planner = t.choice("planner", planning.PLANNERS, "planner", default_of(Leader, "planner"))
+    controller = t.choice("controller", LEADER_CONTROLLERS, "controller", default_of(Leader, "controller"))
+    leader = Leader(
+        start=t.get("start", "pose", required=True),
+        goal=t.get("goal", "pose", required=True),
+        planner=planner,
+        controller=controller,
+        flatness=_gains(t, "flatness", FLATNESS_GAINS, controller == "flatness"),
+        plan_start=t.get("plan_start", "point", default_of(Leader, "plan_start")),
+    )
+    t.done()
+    return leader
+
+
+def _followers(top: Table, leader: Leader, controllers: tuple[str, ...]) -> tuple[Follower, ...]:
+    raw = top.get("followers", "any", default=[])
+    if "formation" in top:
+        if raw:
+            raise top.fail("formation", "give either [formation] or [[followers]], not both")
+        raw = expand_formation(top.table("formation"), leader.start)
+    top.get("formation", "any")
+    if not isinstance(raw, list):
+        raise top.fail("followers", "expected an array of tables ([[followers]])")
+    needs_flat = "flatness" in controllers
+    needs_pid = any(c.startswith("pid") for c in controllers)
+    followers = []
+    for i, item in enumerate(raw):
+        t = Table(item, f"{top.where}.followers[{i}]", ScenarioError)
+        followers.append(Follower(
+            name=t.get("name", "str", default=f"follower{i + 1}"),
+            l=t.get("l", "positive", required=True),
+            phi=t.get("phi", "number", required=True),
+            start=t.get("start", "pose", required=True),
+            parent=t.get("parent", "str", default=default_of(Follower, "parent")),
+            flatness=_gains(t, "flatness", FLATNESS_GAINS, needs_flat),
+            pid=_gains(t, "pid", PID_GAINS, needs_pid),
+        ))
+        t.done()
+    _check_names(followers)
+    return tuple(followers)
+
+
+def _check_names(followers: list[Follower]) -> None:
+    names = ["leader"]
+    for i, f in enumerate(followers):
+        if f.name in names:
+            raise ScenarioError(f"scenario.followers[{i}].name: duplicate robot name {f.name!r}")
+        if f.parent not in names:
+            raise ScenarioError(
+                f"scenario.followers[{i}].parent: {f.parent!r} is not the leader or an earlier follower"
+            )
+        names.append(f.name)
+
+
+def from_mapping(data: dict[str, Any], source: str = "<mapping>") -> Scenario:
+    """Validate a scenario mapping (the parsed TOML) into a :class:`Scenario`."""
+    top = Table(data, "scenario", ScenarioError)
+    name = top.get("name", "str", default=Path(source).stem)
+    duration = top.get("duration", "positive", required=True)
+    dt = top.get("dt", "positive", default=DEFAULT_DT)
+    if dt > duration:
+        raise top.fail("dt", f"must not exceed duration ({duration}), got {dt}")
+    record_dt = top.get("record_dt", "positive", default=default_of(Scenario, "record_dt"))
+    safety_radius = top.get("safety_radius", "positive", default=default_of(Scenario, "safety_radius"))
+    controllers = top.get("controllers", "strlist", default=CONTROLLERS)
+    for i, c in enumerate(controllers):
+        if c not in CONTROLLERS:
+            raise ScenarioError(f"scenario.controllers[{i}]: unknown controller {c!r} (expected one of {CONTROLLERS})")
+    if len(set(controllers)) != len(controllers):
+        raise top.fail("controllers", "each controller may appear once")
+    pf = top.table("params")
+    try:
+        params = RobotParams.from_mapping(pf.data, where="scenario.params")
+    except ValueError as exc:
+        raise ScenarioError(str(exc).replace("RobotParams.", "scenario.params.")) from None
+    leader = _leader(top)
+
+    cf = top.table("control")
+    epsilon = cf.get("epsilon", "positive", default=default_of(Scenario, "epsilon"))
+    pid_filter = cf.get("pid_filter", "positive", default=default_of(Scenario, "pid_filter"))
+    k_v, k_omega = default_of(Scenario, "inner_gains")
+    inner_gains = (cf.get("inner_k_v", "positive", default=k_v), cf.get("inner_k_omega", "positive", default=k_omega))
+    cf.done()
+    plant = top.choice("plant", PLANTS, "plant", default_of(Scenario, "plant"))
+    perturbations = _perturbations(top.table("perturbations"))
+    if perturbations.torque_level and plant != "torque":
+        raise top.fail("perturbations", 'torque-level perturbations need plant = "torque"')
+
+    followers = _followers(top, leader, controllers)
+    torque_level = torque_level_from(top.get("torque_level", "any"), error=ScenarioError)
+    top.done()
+    return Scenario(name, duration, dt, tuple(controllers), params, leader, followers,
+                    epsilon, pid_filter, source, record_dt, safety_radius, plant, perturbations, inner_gains,
+                    torque_level)
+
+
+def _perturbations(f: Table) -> Perturbations:
+    """``[perturbations]`` table -> :class:`Perturbations` (every key optional)."""
+    def d(name: str) -> Any:
+        return default_of(Perturbations, name)
+
+    kind, amp, freq = d("disturbance_kind"), d("disturbance"), d("frequency")
+    if "disturbance" in f:
+        dt = f.table("disturbance")
+        kind = dt.choice("kind", DISTURBANCES, "kind", kind)
+        amp = dt.get("amplitude", "point", required=True)
+        freq = dt.get("frequency", "nonneg", default=freq)
+        if kind == "sinusoid" and freq <= 0:
+            raise dt.fail("frequency", "a sinusoid needs frequency > 0")
+        if kind == "random" and min(amp) < 0:
+            raise dt.fail("amplitude", "standard deviations must be >= 0")
+        dt.done()
+    f.get("disturbance", "any")
+    fr = f.table("friction")
+    viscous, coulomb = fr.get("viscous", "nonneg", default=d("viscous")), fr.get("coulomb", "nonneg", d("coulomb"))
+    fr.done()
+    mm = f.table("mismatch")
+    mismatch = tuple(mm.get(k, "positive", default=v) for k, v in zip(("m", "I", "b", "d", "r"), d("mismatch"),
+                                                                          strict=True))
+    mm.done()
+    nz = f.table("noise")
+    pose = nz.get("pose", "pose", default=d("noise_pose"))
+    if min(pose) < 0:
+        raise nz.fail("pose", "standard deviations must be >= 0")
+    speed = nz.get("speed", "nonneg", default=d("noise_speed"))
+    nz.done()
+    out = Perturbations(kind, amp, freq, viscous, coulomb, mismatch, pose, speed,
+                        f.get("torque_limit", "positive", default=d("torque_limit")),
+                        f.get("wheel_speed_limit", "positive", default=d("wheel_speed_limit")),
+                        f.get("seed", "int", default=d("seed")),
+                        f.get("leader_delay", "nonneg", default=d("leader_delay")))
+    f.done()
+    return out
+
+
+def torque_level_from(data: Any, where: str = "scenario.torque_level",
+                      error: type[Exception] = ScenarioError) -> TorqueLevel | None:
+    """Validate a ``[torque_level]`` mapping into a :class:`TorqueLevel` (``None``: absent).
+
+    Raises ``error`` naming the field, e.g. ``scenario.torque_level.poles``.
+    """
+    # imported here: torque_control sits above the scenario layer (control, backend, planning)
+    from flatsim.torque_control import SATURATION_MODES
+
+    if data is None:
+        return None
+    t = Table(data, where, error)
+
+    def d(name: str) -> Any:
+        return default_of(TorqueLevel, name)
+
+    poles = t.get("poles", "any", default=list(d("poles")))
+    if not (isinstance(poles, list) and len(poles) == 3
+            and all(is_number(p) and math.isfinite(p) and p < 0 for p in poles)):
+        raise t.fail("poles", f"expected 3 negative real poles, got {poles!r}")
+    out = TorqueLevel(
+        poles=tuple(float(p) for p in poles),  # type: ignore[arg-type]  # three, checked above
+        epsilon=t.get("epsilon", "nonneg", default=d("epsilon")),
+        dt=t.get("dt", "positive", default=d("dt")),
+        torque_limit=t.get("torque_limit", "positive", default=d("torque_limit")),
+        saturation=t.choice("saturation", SATURATION_MODES, "saturation mode", d("saturation")),
+        k_omega=t.get("k_omega", "positive", default=d("k_omega")),
+    )
+    t.done()
+    return out
