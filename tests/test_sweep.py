@@ -1,4 +1,4 @@
-"""Sweeps (flatsim.sweep): file validation, expansion and seeds, backends, failures, resume.
+"""Sweeps (the flatsim.sweep package): file validation, expansion and seeds, backends, failures, resume.
 
 The shipped ``smoke`` sweep (4 runs of a 1.5 s thesis scenario, one study on a grid, one
 of seeded random draws) is run once in process; the other backends, the resumed run and
@@ -379,9 +379,28 @@ def test_order_sentence_and_head_to_head_name_who_leaves_the_criterion_first():
            "flatness": sw.tolerance([(0.0, [0.0]), (1.0, [0.09]), (2.0, [0.2])], 0.05, 0.0),
            "pid_as_printed": sw.tolerance([(0.0, [0.2]), (1.0, [0.2]), (2.0, [0.2])], 0.05, 0.0)}
     entry = {"vary": vary, "tolerances": tol}
-    text = sw._order_sentence(entry)
+    text = sw.order_sentence(entry)
     assert text.startswith("exceeded first by flatness (near 0.556), then PID (corrected) (near 1.43)")
     assert "PID (eq 68 as printed) beyond it already at the nominal 0" in text
     lines = sw.head_to_head([entry], ["pid", "flatness"])
     assert lines == ["- PID (corrected) against flatness, over 1 studies: PID (corrected) exceeds it first in 0, "
                      "flatness first in 1, both at the same tested value in 0, neither in 0."]
+
+
+# ----------------------------------------------------------------------------- package layout
+
+
+def test_sweep_and_scenarios_are_packages_of_small_modules_importing_only_public_names():
+    import ast
+
+    files = [*(ROOT / "flatsim" / "sweep").glob("*.py"), *(ROOT / "flatsim" / "scenarios").glob("*.py"),
+             ROOT / "flatsim" / "schema.py"]
+    assert len(files) > 10
+    for path in files:
+        text = path.read_text()
+        assert text.count("\n") <= 600, path
+        for node in ast.walk(ast.parse(text)):
+            if isinstance(node, ast.ImportFrom) and (node.module or "").startswith("flatsim"):
+                private = [a.name for a in node.names if a.name.startswith("_")]
+                assert not private, f"{path.name} imports {private} from {node.module}"
+    assert callable(sw.cli) and sw.available() == ["robustness", "smoke"]  # what `python -m flatsim sweep` uses
