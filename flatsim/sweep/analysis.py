@@ -56,6 +56,7 @@ def spread(rows: list[dict], metric: str) -> dict[tuple[int, str], tuple[float, 
 
 
 def study_rows(rows: list[dict], study: Study) -> list[dict]:
+    """The rows of one study."""
     return [r for r in rows if r["study"] == study.name]
 
 
@@ -112,6 +113,7 @@ def tolerance(groups: list[tuple[float, list[float | None]]], threshold: float, 
 
 
 def num_text(x: float | None) -> str:
+    """A number as shown in tables and sentences: 3 significant digits, ``-`` for None."""
     if x is None:
         return "-"
     if x == 0:

@@ -67,6 +67,8 @@ def random_points(study: Study, root: int, index: int) -> list[dict]:
 
 
 def study_runs(sweep: Sweep, index: int, study: Study, first: int) -> Iterator[Run]:
+    """The runs of study ``index``, numbered from ``first``: base scenario, ``[base]``, the study's
+    ``set``, its point, its seed keys, in that order (not yet validated as scenarios)."""
     points = grid_points(study) if study.draws is None else random_points(study, sweep.seed, index)
     where = f"sweep.studies[{index}]"
     for p, point in enumerate(points):

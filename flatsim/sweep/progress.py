@@ -54,5 +54,6 @@ class Progress:
 
 
 def clock(seconds: float) -> str:
+    """``m:ss`` (``h:mm:ss`` from an hour)."""
     s = int(round(seconds))
     return f"{s // 3600}:{s // 60 % 60:02d}:{s % 60:02d}" if s >= 3600 else f"{s // 60}:{s % 60:02d}"
