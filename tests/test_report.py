@@ -143,3 +143,10 @@ def test_shipped_thesis_corrected_scenario_loads_and_plans_table4():
     data["torque_level"]["poles"] = [-1.0, 2.0, -3.0]
     with pytest.raises(scenarios.ScenarioError, match="scenario.torque_level.poles"):
         scenarios.from_mapping(data)
+
+
+def test_no_scenario_specific_module_in_the_core():
+    """The thesis-corrected additions live in postprocess/report/plots, not in a module named after a scenario."""
+    from importlib.util import find_spec
+
+    assert find_spec("flatsim.corrected") is None
