@@ -16,11 +16,10 @@ from __future__ import annotations
 
 from collections.abc import Mapping
 from dataclasses import dataclass
-from typing import Any
+from typing import TYPE_CHECKING
 
-#: a backend column: a NumPy array over robots, or a CasADi expression (see flatsim.backend)
-Col = Any
-Rows = list  # list of [c1, c2] rows: F, F', F'', ...
+if TYPE_CHECKING:
+    from flatsim.backend import Backend, Col, Cols, Rows
 
 #: flatness gains of eqs 51-52 (leader) and 63-64 (followers), by name
 FLAT_GAINS = ("rho0_x", "rho1_x", "rho0_y", "rho1_y")
@@ -38,7 +37,7 @@ class FlatnessOutput:
     omega_dot: Col
 
 
-def flatness_law(B, pose: list, v: Col, ref: Rows, gains: Mapping[str, Col], eps: Col) -> FlatnessOutput:
+def flatness_law(B: Backend, pose: Cols, v: Col, ref: Rows, gains: Mapping[str, Col], eps: Col) -> FlatnessOutput:
     """Flatness-based tracking controller (eqs 49-52, 63-64) with the eq 38 inverse.
 
     Parameters
@@ -74,12 +73,12 @@ class PidOutput:
 
     v: Col
     omega: Col
-    integral_dot: list
-    filter_dot: list
+    integral_dot: Cols
+    filter_dot: Cols
 
 
 def pid_law(
-    B, pose: list, ref: Rows, leader_speed: Col, leader_rate: Col, integral: list, filt: list,
+    B: Backend, pose: Cols, ref: Rows, leader_speed: Col, leader_rate: Col, integral: Cols, filt: Cols,
     gains: Mapping[str, Col], n_filter: Col, printed: Col,
 ) -> PidOutput:
     """PID formation controller (eq 68) on the body-frame errors of eq 59.
@@ -111,7 +110,7 @@ def pid_law(
     return PidOutput(v, omega, [e_x, e_y], [D_x, D_y])
 
 
-def body_errors(B, pose: list, ref_position: list) -> list:
+def body_errors(B: Backend, pose: Cols, ref_position: Cols) -> Cols:
     """``[e_x, e_y]``: reference minus robot position in the robot frame (eq 59)."""
     x, y, th = pose
     c, s = B.cos(th), B.sin(th)
@@ -119,7 +118,8 @@ def body_errors(B, pose: list, ref_position: list) -> list:
     return [c * dx + s * dy, -s * dx + c * dy]
 
 
-def broadcast(B, pose: list, v: Col, u_bar: Col, omega: Col, u_bar_dot: Col, omega_dot: Col):
+def broadcast(B: Backend, pose: Cols, v: Col, u_bar: Col, omega: Col, u_bar_dot: Col, omega_dot: Col
+              ) -> tuple[Rows, Cols]:
     """A robot's flat jet ``F..F'''`` and heading jet ``[theta, theta', theta'', theta''']``.
 
     From the unicycle with speed ``v`` (rate ``u_bar``, second rate ``u_bar_dot``) and yaw
