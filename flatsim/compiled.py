@@ -14,6 +14,10 @@ import shutil
 import subprocess
 import tempfile
 from pathlib import Path
+from typing import TYPE_CHECKING
+
+if TYPE_CHECKING:
+    import casadi as ca
 
 CFLAGS = ("-O3", "-fPIC", "-shared")
 
@@ -32,7 +36,7 @@ def compiler() -> str | None:
     return None
 
 
-def compile_functions(functions: list, name: str):
+def compile_functions(functions: list[ca.Function], name: str) -> list[ca.Function]:
     """Compile ``functions`` (casadi.Function) into one cached library; return loaded twins.
 
     Raises ``RuntimeError`` if no compiler is available or compilation fails.
@@ -63,7 +67,7 @@ def compile_functions(functions: list, name: str):
     return [ca.external(f.name(), str(lib)) for f in functions]
 
 
-def maybe_compile(functions: list, compiled: bool | None) -> list:
+def maybe_compile(functions: list[ca.Function], compiled: bool | None) -> list[ca.Function]:
     """``functions`` compiled to C when possible (``compiled=None``), required (``True``),
     or left to CasADi's virtual machine (``False``)."""
     if compiled is False or (compiled is None and compiler() is None):

@@ -10,14 +10,19 @@ sin(phi + theta)]``, i.e. body offset ``(-l cos phi, -l sin phi)`` from its pare
 from __future__ import annotations
 
 import math
+from collections.abc import Sequence
+from typing import TYPE_CHECKING
 
 import numpy as np
+
+if TYPE_CHECKING:
+    from flatsim.model import FloatArray
 
 SHAPES = ("line", "column", "wedge", "circle", "grid")
 TOPOLOGIES = ("leader", "chain", "tree")
 
 
-def shape_offsets(shape: str, n: int, spacing: float) -> np.ndarray:
+def shape_offsets(shape: str, n: int, spacing: float) -> FloatArray:
     """Body-frame offsets ``(n, 2)`` ``[forward, left]`` of ``n`` followers from the leader.
 
     ``line``: abreast, alternating left and right; ``column``: single file behind;
@@ -85,7 +90,7 @@ def check_parents(par: list[int]) -> None:
             j = par[j - 1]
 
 
-def offsets_to_l_phi(offsets: np.ndarray, par: list[int]) -> np.ndarray:
+def offsets_to_l_phi(offsets: FloatArray, par: list[int]) -> FloatArray:
     """``(n, 2)`` ``[l, phi]`` of each follower to its parent from body-frame offsets."""
     all_off = np.vstack([[0.0, 0.0], offsets])
     rel = all_off[1:] - all_off[np.asarray(par)]
@@ -96,7 +101,7 @@ def offsets_to_l_phi(offsets: np.ndarray, par: list[int]) -> np.ndarray:
     return np.column_stack([l, np.arctan2(-rel[:, 1], -rel[:, 0])])
 
 
-def l_phi_to_offsets(l_phi: np.ndarray, par: list[int]) -> np.ndarray:
+def l_phi_to_offsets(l_phi: FloatArray, par: list[int]) -> FloatArray:
     """Inverse of :func:`offsets_to_l_phi` (parents resolved in order)."""
     off = np.zeros((len(par) + 1, 2))
     order = _topological(par)
@@ -107,7 +112,8 @@ def l_phi_to_offsets(l_phi: np.ndarray, par: list[int]) -> np.ndarray:
 
 
 def _topological(par: list[int]) -> list[int]:
-    order, placed = [], {0}
+    order: list[int] = []
+    placed = {0}
     while len(order) < len(par):
         for i in range(1, len(par) + 1):
             if i not in placed and par[i - 1] in placed:
@@ -116,7 +122,7 @@ def _topological(par: list[int]) -> list[int]:
     return order
 
 
-def world_poses(offsets: np.ndarray, leader_pose) -> np.ndarray:
+def world_poses(offsets: FloatArray, leader_pose: Sequence[float] | FloatArray) -> FloatArray:
     """Poses ``(n, 3)`` of followers at their offsets from a leader pose, same heading."""
     x, y, th = leader_pose
     c, s = math.cos(th), math.sin(th)

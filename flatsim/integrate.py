@@ -14,16 +14,25 @@ controllers and backends; step-size convergence is checked by the callers, not a
 from __future__ import annotations
 
 from collections.abc import Callable
-from typing import Any, TypeVar
+from typing import TYPE_CHECKING, Any, TypeAlias, TypeVar
 
 import numpy as np
+import numpy.typing as npt
 
-Rate = Callable[[float, np.ndarray], np.ndarray]
+if TYPE_CHECKING:
+    import casadi as ca
+
+    from flatsim.model import FloatArray
+
+#: ``f(t, x) -> x'``
+Rate: TypeAlias = "Callable[[float, FloatArray], FloatArray]"
+#: what a stage right-hand side returns: the rate, or a tuple whose first element is the rate
+StageOutput: TypeAlias = "FloatArray | tuple[Any, ...]"
 S = TypeVar("S")
 
 
-def rk4_stages(f: Callable[[np.ndarray, S], Any], x: np.ndarray, h: float, s0: S, s_half: S, s1: S
-               ) -> tuple[np.ndarray, Any]:
+def rk4_stages(f: Callable[[FloatArray, S], StageOutput], x: FloatArray, h: float, s0: S, s_half: S, s1: S
+               ) -> tuple[FloatArray, StageOutput]:
     """One classical RK4 step of ``x' = f(x, s)`` with stage inputs ``s0, s_half, s1``.
 
     ``f`` returns the rate, or a tuple whose first element is the rate (the rest, e.g.
@@ -37,34 +46,35 @@ def rk4_stages(f: Callable[[np.ndarray, S], Any], x: np.ndarray, h: float, s0: S
         ``f(x, s0)`` as returned (so a caller records the stage-1 outputs at ``t``).
     """
 
-    def rate(y: np.ndarray, s: S) -> np.ndarray:
+    def rate(y: FloatArray, s: S) -> FloatArray:
         out = f(y, s)
-        return out[0] if isinstance(out, tuple) else out
+        r: FloatArray = out[0] if isinstance(out, tuple) else out
+        return r
 
     first = f(x, s0)
-    k1 = first[0] if isinstance(first, tuple) else first
+    k1: FloatArray = first[0] if isinstance(first, tuple) else first
     k2 = rate(x + h / 2 * k1, s_half)
     k3 = rate(x + h / 2 * k2, s_half)
     k4 = rate(x + h * k3, s1)
     return x + h / 6 * (k1 + 2 * k2 + 2 * k3 + k4), first
 
 
-def rk4_step(f: Rate, t: float, x: np.ndarray, h: float) -> np.ndarray:
+def rk4_step(f: Rate, t: float, x: FloatArray, h: float) -> FloatArray:
     """One classical RK4 step of ``x' = f(t, x)`` (any array shape)."""
     return rk4_stages(lambda y, s: f(s, y), x, h, t, t + h / 2, t + h)[0]
 
 
-def rk4(f: Rate, x0: np.ndarray, times: np.ndarray) -> np.ndarray:
+def rk4(f: Rate, x0: FloatArray, times: npt.ArrayLike) -> FloatArray:
     """Integrate ``x' = f(t, x)`` from ``x0`` at ``times[0]``; returns ``(len(times), *x0.shape)``."""
-    times = np.asarray(times, dtype=float)
-    out = np.empty((len(times), *np.shape(x0)))
+    t = np.asarray(times, dtype=float)
+    out = np.empty((len(t), *np.shape(x0)))
     out[0] = x0
-    for k in range(len(times) - 1):
-        out[k + 1] = rk4_step(f, times[k], out[k], times[k + 1] - times[k])
+    for k in range(len(t) - 1):
+        out[k + 1] = rk4_step(f, t[k], out[k], t[k + 1] - t[k])
     return out
 
 
-def casadi_rk4_step(f: Any, h: float) -> Any:
+def casadi_rk4_step(f: ca.Function, h: float) -> ca.Function:
     """One RK4 step of the CasADi rate ``f(X, *inputs) -> (X', aux)`` as a Function.
 
     Its arguments are ``X`` and each stage input three times (at ``t``, ``t + h/2``,
@@ -82,7 +92,7 @@ def casadi_rk4_step(f: Any, h: float) -> Any:
     return ca.Function("rk4_step", args, [X + h / 6 * (k1 + 2 * k2 + 2 * k3 + k4), aux])
 
 
-def casadi_blocks(step: Any, m: int) -> Any:
+def casadi_blocks(step: ca.Function, m: int) -> ca.Function:
     """``m`` steps of ``step`` (see :func:`casadi_rk4_step`) as one Function (``mapaccum``)
     returning the final state and the first step's ``aux``."""
     import casadi as ca

@@ -7,13 +7,20 @@ to ``(-pi, pi]``), both measured with eq 27 in the convention that inverts eq 28
 
 from __future__ import annotations
 
+from collections.abc import Sequence
+from typing import TYPE_CHECKING, Any
+
 import numpy as np
 
 from flatsim import model
 from flatsim.angles import wrap_angle
+from flatsim.model import FloatArray
+
+if TYPE_CHECKING:
+    from flatsim.sim.run import Result
 
 
-def settling_time(time: np.ndarray, error: np.ndarray, fraction: float = 0.02) -> float | None:
+def settling_time(time: FloatArray, error: FloatArray, fraction: float = 0.02) -> float | None:
     """First time after which ``|error|`` stays within ``fraction`` of ``|error[0]|``.
 
     ``0.0`` if the initial error is zero and stays zero; ``None`` if it never settles.
@@ -27,9 +34,9 @@ def settling_time(time: np.ndarray, error: np.ndarray, fraction: float = 0.02) -
     return float(time[outside[-1] + 1])
 
 
-def summary(time: np.ndarray, error: np.ndarray, settle: bool = True) -> dict:
+def summary(time: FloatArray, error: FloatArray, settle: bool = True) -> dict[str, float | None]:
     """``{min, max, rms, final[, initial, settling_time]}`` of a signed or unsigned error."""
-    out = {
+    out: dict[str, float | None] = {
         "min": float(np.min(error)),
         "max": float(np.max(error)),
         "rms": float(np.sqrt(np.mean(error**2))),
@@ -41,7 +48,7 @@ def summary(time: np.ndarray, error: np.ndarray, settle: bool = True) -> dict:
     return out
 
 
-def torque_summary(time: np.ndarray, torque: np.ndarray, limit: float | None) -> dict:
+def torque_summary(time: FloatArray, torque: FloatArray, limit: float | None) -> dict[str, float]:
     """Peak commanded wheel torque and, under a limit, the time spent saturated (s)."""
     peak = np.max(np.abs(torque), axis=1)
     out = {"max_abs": float(peak.max()), "saturated_time": 0.0}
@@ -51,25 +58,30 @@ def torque_summary(time: np.ndarray, torque: np.ndarray, limit: float | None) ->
     return out
 
 
-def formation_errors(leader_pose: np.ndarray, follower_xy: np.ndarray, l_phi) -> tuple[np.ndarray, np.ndarray]:
+def formation_errors(leader_pose: FloatArray, follower_xy: FloatArray, l_phi: Sequence[float] | FloatArray
+                     ) -> tuple[FloatArray, FloatArray]:
     """Distance and bearing errors ``(n,)`` of a follower to its leader (eq 27)."""
     measured = model.formation_measure(leader_pose, follower_xy)
     return measured[:, 0] - l_phi[0], wrap_angle(measured[:, 1] - l_phi[1])
 
 
-def team_metrics(result) -> dict:
-    """Metrics of every controller and robot, in the layout of ``results/metrics.json``."""
+def team_metrics(result: Result) -> dict[str, Any]:
+    """Metrics of every controller and robot, in the layout of ``results/metrics.json``.
+
+    Nested JSON-ready dicts (controllers, robots, error summaries), hence ``Any`` values.
+    """
     sc = result.scenario
     parents = {f.name: f.parent for f in sc.followers}
     geometry = {f.name: (f.l, f.phi) for f in sc.followers}
-    out: dict = {"scenario": sc.name, "controllers": {}}
+    out: dict[str, Any] = {"scenario": sc.name, "controllers": {}}
     t = result.time
     for variant in sc.controllers:
         states, refs = result.states[variant], result.references[variant]
-        robots = {}
+        robots: dict[str, dict[str, dict[str, float | None] | dict[str, float]]] = {}
         for robot, st in states.items():
             pos_err = np.linalg.norm(st[:, :2] - refs[robot], axis=-1)
-            entry = {"position_error": summary(t, pos_err, settle=False)}
+            entry: dict[str, dict[str, float | None] | dict[str, float]] = {
+                "position_error": summary(t, pos_err, settle=False)}
             if robot != "leader":
                 dist, bear = formation_errors(states[parents[robot]][:, :3], st[:, :2], geometry[robot])
                 entry["distance_error"] = summary(t, dist)
@@ -82,7 +94,7 @@ def team_metrics(result) -> dict:
     return out
 
 
-def safety_warnings(metrics: dict) -> list[str]:
+def safety_warnings(metrics: dict[str, Any]) -> list[str]:
     """One line per controller whose robots came closer than the safety radius."""
     lines = []
     for variant, team in metrics.get("team", {}).items():
@@ -100,7 +112,7 @@ def safety_warnings(metrics: dict) -> list[str]:
 MAX_PAIR_SAMPLES = 75
 
 
-def closest_approach(time: np.ndarray, xy: np.ndarray) -> tuple[float, float, tuple[int, int], np.ndarray]:
+def closest_approach(time: FloatArray, xy: FloatArray) -> tuple[float, float, tuple[int, int], FloatArray]:
     """Minimum distance between any two robots over time.
 
     ``xy`` ``(n_t, n_robots, 2)``. Returns ``(distance, time, (i, j), per-instant minima)``;
@@ -128,14 +140,14 @@ def closest_approach(time: np.ndarray, xy: np.ndarray) -> tuple[float, float, tu
         np.interp(np.arange(n_t), idx, minima)
 
 
-def team_summary(result, variant: str) -> dict:
+def team_summary(result: Result, variant: str) -> dict[str, Any]:
     """Whole-team figures for one controller: formation error, closest approach, safety."""
     sc = result.scenario
     t = result.time
     states, refs = result.states[variant], result.references[variant]
     names = list(states)
     followers = [r for r in names if r != "leader"]
-    out: dict = {"safety_radius": sc.safety_radius}
+    out: dict[str, Any] = {"safety_radius": sc.safety_radius}
     if followers:
         err = np.stack([np.linalg.norm(states[r][:, :2] - refs[r], axis=-1) for r in followers])
         out["formation_error_max"] = float(err.max())

@@ -3,9 +3,11 @@
 from __future__ import annotations
 
 import math
+from collections.abc import Mapping
 from dataclasses import dataclass, fields
 
 import numpy as np
+import numpy.typing as npt
 
 
 @dataclass(frozen=True)
@@ -51,12 +53,12 @@ class RobotParams:
                 raise ValueError(f"RobotParams.{f.name} must be > 0, got {value!r}")
             object.__setattr__(self, f.name, float(value))
 
-    def as_array(self) -> np.ndarray:
+    def as_array(self) -> npt.NDArray[np.float64]:
         """``[m, I, b, d, r]``, the parameter vector of the generated functions."""
         return np.array([self.m, self.I, self.b, self.d, self.r])
 
     @classmethod
-    def from_mapping(cls, values: dict, where: str = "params") -> RobotParams:
+    def from_mapping(cls, values: Mapping[str, float], where: str = "params") -> RobotParams:
         """Build from a mapping, rejecting unknown keys with the key named."""
         known = {f.name for f in fields(cls)}
         for key in values:

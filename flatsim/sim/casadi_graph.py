@@ -7,15 +7,20 @@ and the generated C grow with the depth of the tree, not with the number of robo
 
 from __future__ import annotations
 
-from typing import Any
+from typing import TYPE_CHECKING
 
-from flatsim.backend import CasadiBackend
+from flatsim.backend import CasadiBackend, CasadiExpr
 from flatsim.sim.closed_loop import ClosedLoop, robot_rates
 from flatsim.sim.layout import BC, EXO, NOMINAL, STATE, P
 from flatsim.sim.references import follower_reference
 
+if TYPE_CHECKING:
+    import casadi as ca
 
-def casadi_rate(loop: ClosedLoop) -> Any:
+    from flatsim.backend import Rows
+
+
+def casadi_rate(loop: ClosedLoop) -> ca.Function:
     """``closed_loop_rate(X (n_state, n), plan (8, 1), nominal (6, n_ol), exo (6, n_exo)[,
     delayed (13, n_lead)]) -> (X', aux)``, robots as columns."""
     import casadi as ca
@@ -27,9 +32,10 @@ def casadi_rate(loop: ClosedLoop) -> Any:
     nom = ca.SX.sym("nominal", len(NOMINAL))
     exo = ca.SX.sym("exo", len(EXO))
     p = ca.SX.sym("p", P.size)
-    pc = [p[i] for i in range(P.size)]
+    pc: list[CasadiExpr] = [p[i] for i in range(P.size)]
 
-    def robot_functions(name: str, source, ref, lead_speed, lead_rate) -> dict[bool, Any]:
+    def robot_functions(name: str, source: CasadiExpr, ref: Rows, lead_speed: CasadiExpr,
+                        lead_rate: CasadiExpr) -> dict[bool, ca.Function]:
         """``{has_children: Function}``: robots nobody follows need no broadcast, and CasADi
         drops what only the broadcast used (the input rates, the reference jerk)."""
         rates, aux, bc = robot_rates(B, [x[i] for i in range(len(STATE))], ref, lead_speed, lead_rate,
@@ -46,7 +52,7 @@ def casadi_rate(loop: ClosedLoop) -> Any:
     leader = robot_functions("leader_rates", plan, [[plan[2 * r], plan[2 * r + 1]] for r in range(4)],
                              ca.SX(0), ca.SX(0))
     parent_bc = ca.SX.sym("parent", BC.size)
-    pbc = [parent_bc[k] for k in range(BC.size)]
+    pbc: list[CasadiExpr] = [parent_bc[k] for k in range(BC.size)]
     l, phi = pc[P.l_phi]  # noqa: E741 (the dissertation's l)
     follower = robot_functions("follower_rates", parent_bc, follower_reference(B, pbc, l, phi),
                                pbc[BC.speed], pbc[BC.theta_dot])
@@ -59,18 +65,22 @@ def casadi_rate(loop: ClosedLoop) -> Any:
     EX = ca.MX.sym("exo", len(EXO), n_exo)
     n_lead = sum(g.robots.stop - g.robots.start for g in team.groups if g.level == 0)
     DELAY = ca.MX.sym("delayed", BC.size, n_lead) if loop.delayed else None
-    nominal = ca.MX.zeros(len(NOMINAL), n)
+    nominal: CasadiExpr = ca.MX.zeros(len(NOMINAL), n)  # an MX (casadi's stub resolves it to Sparsity)
     if len(team.open_loop):
         nominal[:, [int(i) for i in team.open_loop]] = NOM
     PAR = ca.DM(team.param_matrix().T)
-    rates, aux, bcs = [], [], []
+    rates: list[CasadiExpr] = []
+    aux: list[CasadiExpr] = []
+    bcs: list[CasadiExpr] = []
     for g in team.groups:
         s = g.robots
         n_s = s.stop - s.start
         if g.level == 0:
             fn, source = leader[g.has_children], ca.repmat(PLAN, 1, n_s)
         else:
-            fn, source = follower[g.has_children], ca.horzcat(*bcs)[:, [int(i) for i in team.parent[s]]]
+            # an MX (for untyped arguments casadi's stub picks its Sparsity overload of horzcat)
+            broadcasts: CasadiExpr = ca.horzcat(*bcs)
+            fn, source = follower[g.has_children], broadcasts[:, [int(i) for i in team.parent[s]]]
         ex = EX[:, s] if n_exo == n else ca.repmat(EX, 1, n_s)
         out = fn.map(n_s)(X[:, s], source, nominal[:, s], ex, PAR[:, s])
         rates.append(out[0])

@@ -9,10 +9,11 @@ settings of a scenario, with the step.
 
 from __future__ import annotations
 
-from collections.abc import Callable
 from dataclasses import dataclass
+from typing import TYPE_CHECKING, Protocol
 
 import numpy as np
+import numpy.typing as npt
 
 from flatsim import control
 from flatsim.backend import NumpyBackend
@@ -22,6 +23,10 @@ from flatsim.sim.layout import AUX, BC, EXO, LAW_NAMES, NOMINAL, STATE, E, P, S
 from flatsim.sim.plant import Plant, inner_loop_torques, plant_for, wheel_torques
 from flatsim.sim.references import follower_reference
 from flatsim.sim.team import Team, build_team
+
+if TYPE_CHECKING:
+    from flatsim.backend import Backend, Col, Cols, Rows
+    from flatsim.model import FloatArray
 
 
 @dataclass(frozen=True)
@@ -61,13 +66,13 @@ class ClosedLoop:
         return laws_of(self.team.kind)
 
 
-def laws_of(kinds: np.ndarray) -> frozenset[str]:
+def laws_of(kinds: npt.NDArray[np.int_]) -> frozenset[str]:
     """Names of the laws of robots of ``kinds`` (:data:`flatsim.sim.layout.LAW_NAMES`)."""
     return frozenset(LAW_NAMES[int(k)] for k in np.unique(kinds))
 
 
-def robot_rates(B, X: list, ref: list, lead_speed, lead_rate, nominal: list, exo: list, params: list, eps, n_filter,
-                laws: frozenset, plant: Plant) -> tuple[list, list, list]:
+def robot_rates(B: Backend, X: Cols, ref: Rows, lead_speed: Col, lead_rate: Col, nominal: Cols, exo: Cols,
+                params: Cols, eps: Col, n_filter: Col, laws: frozenset[str], plant: Plant) -> tuple[Cols, Cols, Cols]:
     """Closed-loop rates of a set of robots with known references (columns, any backend).
 
     ``X`` the state columns (:data:`STATE`), ``ref`` rows ``F_ref..F_ref'''``, ``nominal``
@@ -125,8 +130,8 @@ def robot_rates(B, X: list, ref: list, lead_speed, lead_rate, nominal: list, exo
     return rates, aux, [*rows[0], *rows[1], *rows[2], *rows[3], *head, v_cmd]
 
 
-def closed_loop_rate(B, loop: ClosedLoop, X: list, plan_rows: list, nominal: list, exo: list,
-                     delayed: list | None = None) -> tuple[list, dict]:
+def closed_loop_rate(B: Backend, loop: ClosedLoop, X: Cols, plan_rows: Rows, nominal: Cols, exo: Cols,
+                     delayed: Cols | None = None) -> tuple[Cols, dict[str, Col]]:
     """Rates of the whole team, level by level (columns over robots; NumPy backend).
 
     Leaders track ``plan_rows`` (rows ``F_d..F_d'''``), followers the reference eqs 28-30
@@ -140,9 +145,9 @@ def closed_loop_rate(B, loop: ClosedLoop, X: list, plan_rows: list, nominal: lis
     n = team.n
     nominal = [B.scatter(c, team.open_loop, n) for c in nominal]
     Pm = team.param_matrix()
-    rates_parts: list = []
-    aux_parts: list = []
-    bc_parts: list = []
+    rates_parts: list[Cols] = []
+    aux_parts: list[Cols] = []
+    bc_parts: list[Cols] = []
     for g in team.groups:
         s = g.robots
         n_s = s.stop - s.start
@@ -163,17 +168,25 @@ def closed_loop_rate(B, loop: ClosedLoop, X: list, plan_rows: list, nominal: lis
         rates_parts.append(rates)
         aux_parts.append(aux)
         bc_parts.append([c[s] for c in delayed] if delayed is not None and g.level == 0 else bc_s)
-    rates = [B.concat([p[k] for p in rates_parts]) for k in range(len(STATE))]
-    aux = {name: B.concat([p[k] for p in aux_parts]) for k, name in enumerate(AUX)}
-    return rates, aux
+    team_rates = [B.concat([p[k] for p in rates_parts]) for k in range(len(STATE))]
+    team_aux = {name: B.concat([p[k] for p in aux_parts]) for k, name in enumerate(AUX)}
+    return team_rates, team_aux
 
 
-def numpy_rate(loop: ClosedLoop) -> Callable:
+class NumpyRate(Protocol):
+    """The team's rate over NumPy arrays (see :func:`numpy_rate`)."""
+
+    def __call__(self, X: FloatArray, plan_rows: FloatArray, nominal: FloatArray, exo: FloatArray,
+                 delayed: FloatArray | None = None) -> tuple[FloatArray, FloatArray]: ...
+
+
+def numpy_rate(loop: ClosedLoop) -> NumpyRate:
     """The team's rate over NumPy arrays: ``rate(X (n, n_state), plan_rows (4, 2),
     nominal (n_ol, 6), exo (n_exo, 6), delayed=None) -> (X', aux (n, len(AUX)))``."""
     B = NumpyBackend()
 
-    def rate(X: np.ndarray, plan_rows: np.ndarray, nominal: np.ndarray, exo: np.ndarray, delayed=None):
+    def rate(X: FloatArray, plan_rows: FloatArray, nominal: FloatArray, exo: FloatArray,
+             delayed: FloatArray | None = None) -> tuple[FloatArray, FloatArray]:
         rows = [[plan_rows[r, 0], plan_rows[r, 1]] for r in range(4)]
         rates, aux = closed_loop_rate(
             B, loop, [X[:, i] for i in range(X.shape[1])], rows, [nominal[:, k] for k in range(nominal.shape[1])],
@@ -185,7 +198,7 @@ def numpy_rate(loop: ClosedLoop) -> Callable:
     return rate
 
 
-def initial_state(team: Team) -> np.ndarray:
+def initial_state(team: Team) -> FloatArray:
     """``(n, len(STATE))``: every robot at rest at its scenario pose, controller states zero."""
     X0 = np.zeros((team.n, len(STATE)))
     X0[:, S.pose] = team.start

@@ -7,6 +7,8 @@ when a compiler is found). Both record every ``every``-th step into a :class:`Re
 
 from __future__ import annotations
 
+from typing import TYPE_CHECKING
+
 import numpy as np
 
 from flatsim import compiled as cc
@@ -15,6 +17,11 @@ from flatsim.sim.casadi_graph import casadi_rate
 from flatsim.sim.closed_loop import ClosedLoop, numpy_rate
 from flatsim.sim.exogenous import Exogenous
 from flatsim.sim.layout import AUX, STATE
+
+if TYPE_CHECKING:
+    import casadi as ca
+
+    from flatsim.model import FloatArray
 
 #: steps per ``mapaccum`` call (building one grows faster than linearly with its length)
 CHUNK = 500
@@ -33,8 +40,8 @@ class Recording:
         self.slot = {int(k): i for i, k in enumerate(self.steps)}
 
 
-def integrate_numpy(loop: ClosedLoop, X0: np.ndarray, plan_jets: np.ndarray, nominal: np.ndarray,
-                    delayed: np.ndarray | None = None, every: int | None = None) -> Recording:
+def integrate_numpy(loop: ClosedLoop, X0: FloatArray, plan_jets: FloatArray, nominal: FloatArray,
+                    delayed: FloatArray | None = None, every: int | None = None) -> Recording:
     """RK4 over NumPy arrays. ``plan_jets`` ``(2 n_steps + 1, 4, 2)`` and ``nominal`` (and
     ``delayed``) on the half-step grid; returns the recording."""
     rate = numpy_rate(loop)
@@ -42,7 +49,7 @@ def integrate_numpy(loop: ClosedLoop, X0: np.ndarray, plan_jets: np.ndarray, nom
     exo = Exogenous(loop.perturbations, h, loop.team.n)
     rec = Recording(n_steps, every or loop.record_every, loop.team.n)
 
-    def f(X: np.ndarray, stage: tuple[int, np.ndarray]):
+    def f(X: FloatArray, stage: tuple[int, FloatArray]) -> tuple[FloatArray, FloatArray]:
         """The rate at half-step ``j`` with that stage's exogenous columns."""
         j, e = stage
         return rate(X, plan_jets[j], nominal[j], e, None if delayed is None else delayed[j])
@@ -60,8 +67,8 @@ def integrate_numpy(loop: ClosedLoop, X0: np.ndarray, plan_jets: np.ndarray, nom
     return rec
 
 
-def integrate_casadi(loop: ClosedLoop, X0: np.ndarray, plan_jets: np.ndarray, nominal: np.ndarray,
-                     compiled: bool | None, delayed: np.ndarray | None = None, every: int | None = None) -> Recording:
+def integrate_casadi(loop: ClosedLoop, X0: FloatArray, plan_jets: FloatArray, nominal: FloatArray,
+                     compiled: bool | None, delayed: FloatArray | None = None, every: int | None = None) -> Recording:
     """Run the horizon in calls of about :data:`CHUNK` steps, recording every ``every``-th.
 
     Inputs and outputs go through CasADi buffers: a NumPy ``(n, k)`` C-ordered array is
@@ -87,7 +94,7 @@ def integrate_casadi(loop: ClosedLoop, X0: np.ndarray, plan_jets: np.ndarray, no
     X = np.ascontiguousarray(X0)
     rec.X[0] = X
 
-    def evaluate(fn, k0: int, m: int, count: int) -> list[np.ndarray]:
+    def evaluate(fn: ca.Function, k0: int, m: int, count: int) -> list[FloatArray]:
         """``fn`` over ``m`` steps from step ``k0``; returns (X (count, n, k), aux (count, n, 6))."""
         lo, hi = 2 * k0, 2 * (k0 + m)
         ins = [X, plan[lo:hi:2], plan[lo + 1 : hi : 2], plan[lo + 2 : hi + 1 : 2],
@@ -97,10 +104,12 @@ def integrate_casadi(loop: ClosedLoop, X0: np.ndarray, plan_jets: np.ndarray, no
         ins = [np.ascontiguousarray(a) for a in ins]
         outs = [np.empty((count, n, len(STATE))), np.empty((count, n, len(AUX)))]
         buf, trigger = fn.buffer()
+        # casadi's stub requires a ``size`` argument that the binding takes from the buffer, and
+        # numpy's stubs declare ndarray.__buffer__ for Python >= 3.12 only (the target is 3.11)
         for i, a in enumerate(ins):
-            buf.set_arg(i, memoryview(a))
+            buf.set_arg(i, memoryview(a))  # type: ignore[arg-type, call-arg]
         for i, a in enumerate(outs):
-            buf.set_res(i, memoryview(a))
+            buf.set_res(i, memoryview(a))  # type: ignore[arg-type, call-arg]
         trigger()
         return outs
 

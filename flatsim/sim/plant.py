@@ -7,8 +7,12 @@ inverse dynamics of eq 19) that both the team simulation and
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import TYPE_CHECKING
 
 from flatsim.scenarios import Scenario
+
+if TYPE_CHECKING:
+    from flatsim.backend import Backend, Col, Cols
 
 #: speed scale of the smooth sign in Coulomb friction, rad/s
 COULOMB_SMOOTHING = 0.01
@@ -42,8 +46,8 @@ def plant_for(sc: Scenario) -> Plant:
                  pert.viscous, pert.coulomb, noisy)
 
 
-def inner_loop_torques(B, params: list, state: list, v_cmd, omega_cmd, u_bar, omega_dot_ff,
-                       gains: tuple[float, float]) -> list:
+def inner_loop_torques(B: Backend, params: Cols, state: Cols, v_cmd: Col, omega_cmd: Col, u_bar: Col,
+                       omega_dot_ff: Col, gains: tuple[float, float]) -> Cols:
     """Wheel-torque commands that realise a kinematic law's commands on the torque plant.
 
     The inner loop asks for ``v_dot = u_bar + k_v (v_cmd - v)`` and ``omega_dot =
@@ -53,15 +57,16 @@ def inner_loop_torques(B, params: list, state: list, v_cmd, omega_cmd, u_bar, om
     """
     k_v, k_w = gains
     accel = [u_bar + k_v * (v_cmd - state[3]), omega_dot_ff + k_w * (omega_cmd - state[4])]
-    return B.call("inverse_dynamics", list(state), accel, params)
+    torques: Cols = B.call("inverse_dynamics", list(state), accel, params)
+    return torques
 
 
-def wheel_torques(B, plant: Plant, state: list, command: list, exo: list) -> list:
+def wheel_torques(B: Backend, plant: Plant, state: Cols, command: Cols, exo: Cols) -> Cols:
     """Torques reaching the wheels: saturated, cut at the speed limit, disturbed, minus friction."""
     tau = list(command)
     if plant.torque_limit is not None:
         tau = [B.clip(t, -plant.torque_limit, plant.torque_limit) for t in tau]
-    rates = None
+    rates: Cols = []  # wheel spin rates, computed when a speed limit or friction needs them
     if plant.wheel_speed_limit is not None or plant.viscous or plant.coulomb:
         n = len(plant.actual)
         rates = B.call("wheel_speeds", state[3:5], [B.full_like(state[0], plant.actual[k]) for k in range(n)])

@@ -8,13 +8,21 @@
 
 from __future__ import annotations
 
+from typing import TYPE_CHECKING
+
 import numpy as np
+import numpy.typing as npt
 
 from flatsim import model
 from flatsim.planning import FlatTrajectory, plan_between
 from flatsim.scenarios import Scenario
 from flatsim.sim.layout import BC, NOMINAL
 from flatsim.sim.team import Team
+
+if TYPE_CHECKING:
+    from flatsim.backend import Backend, Col, Cols, Rows
+    from flatsim.model import FloatArray
+    from flatsim.params import RobotParams
 
 #: speed below which a reference is treated as at rest
 REST_SPEED = 1e-9
@@ -27,7 +35,7 @@ def plan_for(scenario: Scenario) -> FlatTrajectory:
     return plan_between(lead.planner, lead.start, lead.goal, scenario.duration, lead.plan_start)
 
 
-def heading_jet(state: np.ndarray, rate: np.ndarray) -> np.ndarray:
+def heading_jet(state: FloatArray, rate: FloatArray) -> FloatArray:
     """``[theta, omega, omega_dot, 0]`` of a plan from its states and state rates.
 
     From ``FlatTrajectory.states`` (exact, rest limits included) and the model's rate at
@@ -36,7 +44,7 @@ def heading_jet(state: np.ndarray, rate: np.ndarray) -> np.ndarray:
     return np.column_stack([state[:, 2], state[:, 4], rate[:, 4], np.zeros(len(state))])
 
 
-def _fill_rest(values: np.ndarray, moving: np.ndarray) -> np.ndarray:
+def _fill_rest(values: FloatArray, moving: npt.NDArray[np.bool_]) -> FloatArray:
     """Continue ``values`` from the nearest moving instant where the reference rests."""
     if moving.all():
         return values
@@ -51,7 +59,7 @@ def _fill_rest(values: np.ndarray, moving: np.ndarray) -> np.ndarray:
     return np.where(moving, values, values[nearest])
 
 
-def nominal_inputs(rows: np.ndarray) -> np.ndarray:
+def nominal_inputs(rows: FloatArray) -> FloatArray:
     """``[v, omega, u_bar, omega_dot]`` along a reference jet ``(n_t, 4, 2)`` (eq 39).
 
     Forward branch ``v = |F'|``; at rest instants the heading rate is continued from the
@@ -69,7 +77,7 @@ def nominal_inputs(rows: np.ndarray) -> np.ndarray:
     )
 
 
-def open_loop_signals(team: Team, traj: FlatTrajectory, t: np.ndarray, params) -> np.ndarray:
+def open_loop_signals(team: Team, traj: FlatTrajectory, t: FloatArray, params: RobotParams) -> FloatArray:
     """Nominal signals ``(len(t), n_open_loop, len(NOMINAL))`` for the open-loop robots
     (``team.open_loop``), columns :data:`flatsim.sim.layout.NOMINAL`.
 
@@ -94,8 +102,9 @@ def open_loop_signals(team: Team, traj: FlatTrajectory, t: np.ndarray, params) -
     return out
 
 
-def follower_reference(B, parent_bc: list, l, phi) -> list:  # noqa: E741 (the dissertation's l)
+def follower_reference(B: Backend, parent_bc: Cols, l: Col, phi: Col) -> Rows:  # noqa: E741 (the dissertation's l)
     """Reference rows ``F_ref..F_ref'''`` of followers from their parents' broadcasts (eqs 28-30)."""
     flat = parent_bc[BC.flat]
     rows = [[flat[2 * r], flat[2 * r + 1]] for r in range(4)]
-    return B.call("formation_reference", rows, parent_bc[BC.heading], [l, phi])
+    ref: Rows = B.call("formation_reference", rows, parent_bc[BC.heading], [l, phi])
+    return ref

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import dataclasses
 from dataclasses import dataclass, field
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
@@ -20,6 +21,12 @@ from flatsim.sim.layout import BC, EXO, KIND_PID, NOMINAL, A, S
 from flatsim.sim.references import open_loop_signals, plan_for
 from flatsim.sim.team import Team
 
+if TYPE_CHECKING:
+    from flatsim.model import FloatArray
+
+#: per controller, per robot: an array over the recorded time
+PerRobot = dict[str, dict[str, "FloatArray"]]
+
 BACKENDS = ("casadi", "numpy")
 
 
@@ -33,17 +40,18 @@ class Result:
     ``references[controller][robot]`` ``(n_steps, 2)`` the reference position each robot
     tracked; ``inputs`` the applied ``[v, omega]``; on the torque plant ``torques`` the
     commanded (saturated) wheel torques; ``metrics`` the JSON-ready metrics of
-    :mod:`flatsim.metrics`.
+    :mod:`flatsim.metrics`. ``states`` holds both layouts (a controller's dict of robots, and
+    a robot's array), so its values are typed ``Any``.
     """
 
     scenario: Scenario
-    time: np.ndarray
-    states: dict
-    references: dict
-    inputs: dict
+    time: FloatArray
+    states: dict[str, Any]
+    references: PerRobot
+    inputs: PerRobot
     plan: FlatTrajectory
-    metrics: dict = field(default_factory=dict)
-    torques: dict = field(default_factory=dict)
+    metrics: dict[str, Any] = field(default_factory=dict)
+    torques: PerRobot = field(default_factory=dict)
 
     @property
     def primary(self) -> str:
@@ -91,7 +99,9 @@ def run(scenario: Scenario | str, backend: str = "casadi", compiled: bool | None
         rec = integrate_casadi(loop, X0, plan_jets, nominal, compiled, delayed)
     else:
         rec = integrate_numpy(loop, X0, plan_jets, nominal, delayed)
-    result = collect(sc, team, plan, rec.steps * loop.h, rec.X, rec.aux)
+    # already float64 (asarray returns it as is): NumPy's stubs type int array * float as floating[Any]
+    time = np.asarray(rec.steps * loop.h, dtype=np.float64)
+    result = collect(sc, team, plan, time, rec.X, rec.aux)
     from flatsim.corrected import extras
 
     # plan boundary facts (Table 4) and, with [torque_level], the leader on the torque plant
@@ -99,8 +109,8 @@ def run(scenario: Scenario | str, backend: str = "casadi", compiled: bool | None
     return result
 
 
-def delayed_leader_broadcast(sc: Scenario, loop: ClosedLoop, X0: np.ndarray, plan: FlatTrajectory,
-                             plan_jets: np.ndarray, backend: str, compiled: bool | None) -> np.ndarray:
+def delayed_leader_broadcast(sc: Scenario, loop: ClosedLoop, X0: FloatArray, plan: FlatTrajectory,
+                             plan_jets: FloatArray, backend: str, compiled: bool | None) -> FloatArray:
     """What followers receive under ``leader_delay``: ``(2 n_steps + 1, n_leaders, BC.size)``.
 
     Leaders do not depend on followers, so they are simulated first on their own (same
@@ -128,7 +138,7 @@ def delayed_leader_broadcast(sc: Scenario, loop: ClosedLoop, X0: np.ndarray, pla
     nom[:, lead.open_loop] = nominal[::2][:, : len(lead.open_loop)]
     exo = np.broadcast_to(Exogenous(lead_loop.perturbations, h, n_l).stages(0, n_t)[0], (n_t, n_l, len(EXO)))
 
-    def columns(a: np.ndarray) -> list[np.ndarray]:
+    def columns(a: FloatArray) -> list[FloatArray]:
         return [a[..., k].reshape(-1) for k in range(a.shape[-1])]
 
     zero = np.zeros(n_t * n_l)
@@ -145,13 +155,13 @@ def delayed_leader_broadcast(sc: Scenario, loop: ClosedLoop, X0: np.ndarray, pla
     return np.ascontiguousarray(out)
 
 
-def collect(sc: Scenario, team: Team, plan: FlatTrajectory, time: np.ndarray, hist: np.ndarray,
-            aux: np.ndarray) -> Result:
+def collect(sc: Scenario, team: Team, plan: FlatTrajectory, time: FloatArray, hist: FloatArray,
+            aux: FloatArray) -> Result:
     """The :class:`Result` of a recording: per controller and robot, then its metrics."""
-    states: dict = {}
-    refs: dict = {}
-    inputs: dict = {}
-    torques: dict = {}
+    states: dict[str, Any] = {}
+    refs: PerRobot = {}
+    inputs: PerRobot = {}
+    torques: PerRobot = {}
     for i, (variant, robot) in enumerate(zip(team.variant, team.robot, strict=True)):
         states.setdefault(variant, {})[robot] = np.column_stack([hist[:, i, S.pose], aux[:, i, A.v]])
         refs.setdefault(variant, {})[robot] = aux[:, i, A.reference]

@@ -9,12 +9,17 @@ of one level and one "has followers" flag: the closed loop is evaluated group by
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import TYPE_CHECKING
 
 import numpy as np
+import numpy.typing as npt
 
 from flatsim.control import FLAT_GAINS, PID_GAINS
 from flatsim.scenarios import Scenario
 from flatsim.sim.layout import KIND_FLATNESS, KIND_OPEN_LOOP, KIND_PID, P
+
+if TYPE_CHECKING:
+    from flatsim.model import FloatArray
 
 _KINDS = {"open_loop": KIND_OPEN_LOOP, "flatness": KIND_FLATNESS, "pid": KIND_PID, "pid_as_printed": KIND_PID}
 
@@ -34,20 +39,20 @@ class Team:
 
     robot: tuple[str, ...]
     variant: tuple[str, ...]
-    kind: np.ndarray
-    parent: np.ndarray
+    kind: npt.NDArray[np.int_]
+    parent: npt.NDArray[np.int_]
     groups: tuple[Group, ...]
-    l_phi: np.ndarray
-    flat_gains: np.ndarray  # (n, 4) in FLAT_GAINS order
-    pid_gains: np.ndarray  # (n, 6) in PID_GAINS order
-    printed: np.ndarray
-    start: np.ndarray
+    l_phi: FloatArray
+    flat_gains: FloatArray  # (n, 4) in FLAT_GAINS order
+    pid_gains: FloatArray  # (n, 6) in PID_GAINS order
+    printed: FloatArray
+    start: FloatArray
 
     @property
     def n(self) -> int:
         return len(self.robot)
 
-    def param_matrix(self) -> np.ndarray:
+    def param_matrix(self) -> FloatArray:
         """``(n, P.size)`` per-robot parameter rows laid out as :data:`flatsim.sim.layout.P`."""
         out = np.zeros((self.n, P.size))
         out[:, P.masks] = np.column_stack([self.kind == k for k in (KIND_OPEN_LOOP, KIND_FLATNESS, KIND_PID)])
@@ -58,7 +63,7 @@ class Team:
         return out
 
     @property
-    def open_loop(self) -> np.ndarray:
+    def open_loop(self) -> npt.NDArray[np.intp]:
         """Batch indices of the open-loop robots (they take precomputed nominal signals)."""
         return np.flatnonzero(self.kind == KIND_OPEN_LOOP)
 
@@ -109,7 +114,7 @@ def build_team(scenario: Scenario) -> Team:
         pg.append([pid.get(g, 0.0) for g in PID_GAINS])
         printed.append(1.0 if variant == "pid_as_printed" else 0.0)
     keys = [(lv, has_children[name]) for lv, _, name in rows]
-    groups = []
+    groups: list[list[int]] = []  # [start, stop, level, has_children]
     for i, key in enumerate(keys):
         if i == 0 or key != keys[i - 1]:
             groups.append([i, i + 1, key[0], key[1]])
@@ -120,7 +125,7 @@ def build_team(scenario: Scenario) -> Team:
         variant=tuple(v for _, v, _ in rows),
         kind=np.array(kind),
         parent=np.array(parent),
-        groups=tuple(Group(slice(a, b), lv, ch) for a, b, lv, ch in groups),
+        groups=tuple(Group(slice(a, b), lv, bool(ch)) for a, b, lv, ch in groups),
         l_phi=np.array(l_phi, dtype=float),
         flat_gains=np.array(fg, dtype=float),
         pid_gains=np.array(pg, dtype=float),
