@@ -57,8 +57,10 @@ from __future__ import annotations
 
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
+from typing import TYPE_CHECKING, Any, TypeAlias
 
 import numpy as np
+import numpy.typing as npt
 
 from flatsim import control, model
 from flatsim.angles import wrap_angle
@@ -70,11 +72,17 @@ from flatsim.planning import FlatTrajectory
 from flatsim.sim.plant import inner_loop_torques
 from flatsim.thesis import FLATNESS_GAINS
 
+if TYPE_CHECKING:
+    from flatsim.model import FloatArray, ParamsLike
+
+#: one reference per robot: a trajectory, or a sequence of them
+Trajectories: TypeAlias = "FlatTrajectory | Sequence[FlatTrajectory]"
+
 #: the dissertation's leader gains (section 4.4) in :data:`flatsim.control.FLAT_GAINS` order
 THESIS_GAINS = tuple(FLATNESS_GAINS["leader"][k] for k in FLAT_GAINS)
 
 
-def gains_from_poles(poles) -> np.ndarray:
+def gains_from_poles(poles: npt.ArrayLike) -> FloatArray:
     """Gains ``[k0, k1, k2]`` per flat axis, shape ``(2, 3)``, from error-dynamics poles.
 
     ``s^3 + k2 s^2 + k1 s + k0 = prod_i (s - p_i)``.
@@ -114,13 +122,13 @@ class ReferenceSamples:
     ``[v_dot, omega_dot]``. After a trajectory's end the robot's reference rests at its goal.
     """
 
-    flat: np.ndarray
-    state: np.ndarray
-    torque: np.ndarray
-    rates: np.ndarray
+    flat: FloatArray
+    state: FloatArray
+    torque: FloatArray
+    rates: FloatArray
 
 
-def _trajectories(trajs) -> list[FlatTrajectory]:
+def _trajectories(trajs: Trajectories) -> list[FlatTrajectory]:
     if isinstance(trajs, FlatTrajectory):
         return [trajs]
     out = list(trajs)
@@ -129,7 +137,7 @@ def _trajectories(trajs) -> list[FlatTrajectory]:
     return out
 
 
-def _params(params, n: int) -> np.ndarray:
+def _params(params: ParamsLike | None, n: int) -> FloatArray:
     p = model.params_array(params)
     p = np.broadcast_to(p, (n, 5)) if p.ndim == 1 else p
     if p.shape != (n, 5):
@@ -137,7 +145,8 @@ def _params(params, n: int) -> np.ndarray:
     return np.ascontiguousarray(p)
 
 
-def sample_references(trajs, times, params=None, side: str = "left") -> ReferenceSamples:
+def sample_references(trajs: Trajectories, times: npt.ArrayLike, params: ParamsLike | None = None,
+                      side: str = "left") -> ReferenceSamples:
     """Sample references (one trajectory per robot) at ``times`` (see :class:`ReferenceSamples`).
 
     At a trajectory's final time the jerk of a rest-to-rest plan jumps to the held rest's
@@ -170,7 +179,8 @@ def sample_references(trajs, times, params=None, side: str = "left") -> Referenc
 # control laws
 
 
-def torque_law(state, a, ref_flat, ref_omega_dot, gains, epsilon: float, params=None):
+def torque_law(state: npt.ArrayLike, a: npt.ArrayLike, ref_flat: FloatArray, ref_omega_dot: FloatArray,
+               gains: npt.ArrayLike, epsilon: float, params: ParamsLike | None = None) -> tuple[FloatArray, FloatArray]:
     """Torque-level flatness law: commanded torques and the extension rate ``a_dot``.
 
     Parameters
@@ -211,7 +221,8 @@ def torque_law(state, a, ref_flat, ref_omega_dot, gains, epsilon: float, params=
     return torque, rates[..., 0]
 
 
-def cascade_law(state, ref_flat, gains, epsilon: float, k_omega: float, params=None):
+def cascade_law(state: npt.ArrayLike, ref_flat: FloatArray, gains: Sequence[npt.ArrayLike], epsilon: float,
+                k_omega: float, params: ParamsLike | None = None) -> FloatArray:
     """The dissertation's kinematic flatness design on the torque plant, through an inner loop.
 
     Outer loop: :func:`flatsim.control.flatness_law` (eqs 49-52 with the eq 38 inverse)
@@ -250,33 +261,36 @@ class TorqueRun:
     """
 
     controller: str
-    time: np.ndarray
-    state: np.ndarray
-    extension: np.ndarray
-    torque: np.ndarray
-    torque_cmd: np.ndarray
-    reference: np.ndarray
-    reference_flat: np.ndarray
-    saturated: np.ndarray
+    time: FloatArray
+    state: FloatArray
+    extension: FloatArray
+    torque: FloatArray
+    torque_cmd: FloatArray
+    reference: FloatArray
+    reference_flat: FloatArray
+    saturated: npt.NDArray[np.bool_]
     torque_limit: float | None
 
     @property
-    def position_error(self) -> np.ndarray:
+    def position_error(self) -> FloatArray:
         """``|F - F_ref|`` ``(n_t, n)``."""
-        return np.linalg.norm(self.state[..., :2] - self.reference[..., :2], axis=-1)
+        err: FloatArray = np.linalg.norm(self.state[..., :2] - self.reference[..., :2], axis=-1)
+        return err
 
     @property
-    def heading_error(self) -> np.ndarray:
+    def heading_error(self) -> FloatArray:
         """``theta - theta_ref`` wrapped, ``(n_t, n)``."""
-        return wrap_angle(self.state[..., 2] - self.reference[..., 2])
+        err: FloatArray = wrap_angle(self.state[..., 2] - self.reference[..., 2])
+        return err
 
     @property
-    def saturation_time(self) -> np.ndarray:
+    def saturation_time(self) -> FloatArray:
         """Seconds with at least one wheel torque clipped, per robot (left Riemann sum)."""
         dt = np.diff(self.time)
-        return np.sum(self.saturated[:-1] * dt[:, None], axis=0)
+        seconds: FloatArray = np.sum(self.saturated[:-1] * dt[:, None], axis=0)
+        return seconds
 
-    def summary(self) -> dict:
+    def summary(self) -> dict[str, Any]:
         """JSON-ready per-robot metrics (lists over robots)."""
         pe = self.position_error
         return {
@@ -292,27 +306,31 @@ class TorqueRun:
         }
 
 
-Law = Callable[[ReferenceSamples, int, np.ndarray, np.ndarray], tuple[np.ndarray, Callable]]
+#: the controller-state rate for the applied torques
+ZRate: TypeAlias = "Callable[[FloatArray], FloatArray]"
+#: ``law(ref, j, X, Z) -> (torque_cmd, Z_dot_fn)`` (see :func:`_integrate`)
+Law: TypeAlias = "Callable[[ReferenceSamples, int, FloatArray, FloatArray], tuple[FloatArray, ZRate]]"
 
 
 SATURATION_MODES = ("clip", "scale")
 
 
-def saturate(torque, limit: float | None, mode: str = "clip") -> np.ndarray:
+def saturate(torque: npt.ArrayLike, limit: float | None, mode: str = "clip") -> FloatArray:
     """Wheel torques within ``+-limit``: ``"clip"`` each wheel, or ``"scale"`` both by the
     same factor (keeps the ratio of the wheel torques, so the commanded curvature of the
     acceleration, at the price of the other wheel's authority)."""
-    torque = np.asarray(torque, dtype=float)
+    tau: FloatArray = np.asarray(torque, dtype=float)
     if limit is None:
-        return torque
+        return tau
     if mode == "clip":
-        return np.clip(torque, -limit, limit)
-    peak = np.max(np.abs(torque), axis=-1, keepdims=True)
-    return torque * np.minimum(1.0, limit / np.maximum(peak, 1e-300))
+        return np.clip(tau, -limit, limit)
+    peak: FloatArray = np.max(np.abs(tau), axis=-1, keepdims=True)
+    return tau * np.minimum(1.0, limit / np.maximum(peak, 1e-300))
 
 
-def _integrate(law: Law, refs: tuple[ReferenceSamples, ReferenceSamples], X0: np.ndarray, Z0: np.ndarray,
-               p: np.ndarray, n_steps: int, h: float, torque_limit: float | None, mode: str = "clip"):
+def _integrate(law: Law, refs: tuple[ReferenceSamples, ReferenceSamples], X0: FloatArray, Z0: FloatArray,
+               p: FloatArray, n_steps: int, h: float, torque_limit: float | None, mode: str = "clip"
+               ) -> tuple[FloatArray, FloatArray, FloatArray]:
     """RK4 over the plant and controller states; ``law(ref, j, X, Z) -> (torque_cmd, Z_dot_fn)``.
 
     ``j`` indexes the half-step reference grid; ``refs`` = (right limits, left limits):
@@ -322,7 +340,7 @@ def _integrate(law: Law, refs: tuple[ReferenceSamples, ReferenceSamples], X0: np
     n, nz = X0.shape[0], Z0.shape[1]
     right, left = refs
 
-    def rate(Y: np.ndarray, stage: tuple[int, ReferenceSamples]):
+    def rate(Y: FloatArray, stage: tuple[int, ReferenceSamples]) -> tuple[FloatArray, FloatArray, FloatArray]:
         j, ref = stage
         X, Z = Y[:, :5], Y[:, 5:]
         cmd, zdot = law(ref, j, X, Z)
@@ -344,7 +362,10 @@ def _integrate(law: Law, refs: tuple[ReferenceSamples, ReferenceSamples], X0: np
     return hist, cmds, taus
 
 
-def _setup(trajs, params, dt, t_end, x0, torque_limit, mode="clip"):
+def _setup(trajs: Trajectories, params: ParamsLike | None, dt: float, t_end: float | None, x0: npt.ArrayLike | None,
+           torque_limit: float | None, mode: str = "clip"
+           ) -> tuple[list[FlatTrajectory], int, FloatArray, int, float, FloatArray,
+                      tuple[ReferenceSamples, ReferenceSamples], FloatArray]:
     trajs = _trajectories(trajs)
     n = len(trajs)
     p = _params(params, n)
@@ -361,6 +382,7 @@ def _setup(trajs, params, dt, t_end, x0, torque_limit, mode="clip"):
     h = t_end / n_steps
     half = np.linspace(0.0, t_end, 2 * n_steps + 1)
     ref = (sample_references(trajs, half, p, "right"), sample_references(trajs, half, p, "left"))
+    X0: FloatArray | None
     if x0 is None:
         X0 = ref[0].state[0].copy()
     else:
@@ -370,7 +392,8 @@ def _setup(trajs, params, dt, t_end, x0, torque_limit, mode="clip"):
     return trajs, n, p, n_steps, h, half, ref, X0
 
 
-def _run(name, hist, cmds, taus, half, refs, torque_limit) -> TorqueRun:
+def _run(name: str, hist: FloatArray, cmds: FloatArray, taus: FloatArray, half: FloatArray,
+         refs: tuple[ReferenceSamples, ReferenceSamples], torque_limit: float | None) -> TorqueRun:
     time = half[::2]
     ref = refs[0]
     sat = np.zeros(cmds.shape[:2], dtype=bool) if torque_limit is None else np.any(
@@ -380,14 +403,14 @@ def _run(name, hist, cmds, taus, half, refs, torque_limit) -> TorqueRun:
 
 
 def simulate(
-    trajs,
-    params: RobotParams | np.ndarray | None = None,
+    trajs: Trajectories,
+    params: RobotParams | npt.ArrayLike | None = None,
     *,
-    poles=(-2.0, -2.5, -3.0),
+    poles: npt.ArrayLike = (-2.0, -2.5, -3.0),
     dt: float = 0.01,
     t_end: float | None = None,
-    x0=None,
-    a0=None,
+    x0: npt.ArrayLike | None = None,
+    a0: npt.ArrayLike | None = None,
     epsilon: float = 0.01,
     torque_limit: float | None = None,
     saturation: str = "clip",
@@ -433,11 +456,11 @@ def simulate(
         if not np.all(np.isfinite(A0)):
             raise ValueError(f"a0: expected finite initial accelerations of shape ({n},)")
 
-    def law(r, j, X, Z):
+    def law(r: ReferenceSamples, j: int, X: FloatArray, Z: FloatArray) -> tuple[FloatArray, ZRate]:
         a = Z[:, 0]
         cmd, a_dot = torque_law(X, a, r.flat[j], r.rates[j, :, 1], gains, epsilon, p)
 
-        def zdot(tau):
+        def zdot(tau: FloatArray) -> FloatArray:
             if torque_limit is None:
                 return a_dot[:, None]
             v_dot = model.dynamics(X, tau, p)[:, 3]
@@ -450,14 +473,14 @@ def simulate(
 
 
 def simulate_cascade(
-    trajs,
-    params: RobotParams | np.ndarray | None = None,
+    trajs: Trajectories,
+    params: RobotParams | npt.ArrayLike | None = None,
     *,
     gains: Sequence[float] = THESIS_GAINS,
     k_omega: float = 20.0,
     dt: float = 0.01,
     t_end: float | None = None,
-    x0=None,
+    x0: npt.ArrayLike | None = None,
     epsilon: float = 0.01,
     torque_limit: float | None = None,
     saturation: str = "clip",
@@ -476,7 +499,7 @@ def simulate_cascade(
     trajs, n, p, n_steps, h, half, ref, X0 = _setup(trajs, params, dt, t_end, x0, torque_limit, saturation)
     empty = np.zeros((n, 0))
 
-    def law(r, j, X, Z):
+    def law(r: ReferenceSamples, j: int, X: FloatArray, Z: FloatArray) -> tuple[FloatArray, ZRate]:
         cmd = cascade_law(X, r.flat[j], gains, epsilon, k_omega, p)
         return cmd, lambda tau: empty
 
