@@ -7,6 +7,7 @@ from dataclasses import dataclass, field
 from typing import TYPE_CHECKING, Any
 
 import numpy as np
+import numpy.typing as npt
 
 from flatsim import control
 from flatsim.backend import NumpyBackend
@@ -99,9 +100,7 @@ def run(scenario: Scenario | str, backend: str = "casadi", compiled: bool | None
         rec = integrate_casadi(loop, X0, plan_jets, nominal, compiled, delayed)
     else:
         rec = integrate_numpy(loop, X0, plan_jets, nominal, delayed)
-    # already float64 (asarray returns it as is): NumPy's stubs type int array * float as floating[Any]
-    time = np.asarray(rec.steps * loop.h, dtype=np.float64)
-    result = collect(sc, team, plan, time, rec.X, rec.aux)
+    result = collect(sc, team, plan, rec.steps * loop.h, rec.X, rec.aux)
     from flatsim.corrected import extras
 
     # plan boundary facts (Table 4) and, with [torque_level], the leader on the torque plant
@@ -155,9 +154,12 @@ def delayed_leader_broadcast(sc: Scenario, loop: ClosedLoop, X0: FloatArray, pla
     return np.ascontiguousarray(out)
 
 
-def collect(sc: Scenario, team: Team, plan: FlatTrajectory, time: FloatArray, hist: FloatArray,
+def collect(sc: Scenario, team: Team, plan: FlatTrajectory, time: npt.NDArray[np.floating[Any]], hist: FloatArray,
             aux: FloatArray) -> Result:
     """The :class:`Result` of a recording: per controller and robot, then its metrics."""
+    # the step times are float64 already (asarray returns them as they are); NumPy's stubs
+    # type an int array times a float as floating[Any]
+    t: FloatArray = np.asarray(time, dtype=np.float64)
     states: dict[str, Any] = {}
     refs: PerRobot = {}
     inputs: PerRobot = {}
@@ -168,7 +170,7 @@ def collect(sc: Scenario, team: Team, plan: FlatTrajectory, time: FloatArray, hi
         inputs.setdefault(variant, {})[robot] = aux[:, i, A.inputs]
         if sc.plant == "torque":
             torques.setdefault(variant, {})[robot] = aux[:, i, A.torques]
-    result = Result(sc, time, states, refs, inputs, plan, torques=torques)
+    result = Result(sc, t, states, refs, inputs, plan, torques=torques)
     for robot, arr in states[result.primary].items():
         states.setdefault(robot, arr)
     result.metrics = team_metrics(result)
