@@ -3,9 +3,10 @@ on CasADi SX expressions.
 
 Control laws are written over *columns*: every quantity is one column with one entry per
 robot (a NumPy array ``(n,)``, or a CasADi ``SX`` of shape ``(n, 1)``). Generated maps are
-called through :meth:`NumpyBackend.call` with lists of columns (vectors) or lists of
+called through :meth:`Backend.call` with lists of columns (vectors) or lists of
 ``[c1, c2]`` rows (flat jets), and return the same structure, so the laws never depend on
-how a backend lays out its arrays.
+how a backend lays out its arrays. :class:`Backend` is the protocol the laws are typed
+against; :class:`NumpyBackend` and :class:`CasadiBackend` satisfy it.
 """
 
 from __future__ import annotations
