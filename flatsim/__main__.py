@@ -18,7 +18,7 @@ import argparse
 import sys
 import time
 from pathlib import Path
-from typing import TYPE_CHECKING
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
@@ -32,9 +32,10 @@ def save_timeseries(result: Result, path: Path) -> None:
 
     sc = result.scenario
     dtype = np.float32 if len(result.states[result.primary]) > 50 else np.float64
-    arrays = {"time": result.time, "controllers": np.array(sc.controllers), "primary": np.array(result.primary),
-              "robots": np.array(list(result.states[result.primary])), "scenario": np.array(sc.name),
-              "plan": result.plan.eval(result.time, order=0)[:, 0]}
+    arrays: dict[str, Any] = {
+        "time": result.time, "controllers": np.array(sc.controllers), "primary": np.array(result.primary),
+        "robots": np.array(list(result.states[result.primary])), "scenario": np.array(sc.name),
+        "plan": result.plan.eval(result.time, order=0)[:, 0]}
     for variant in sc.controllers:
         for robot, st in result.states[variant].items():
             arrays[f"{variant}/{robot}/state"] = st.astype(dtype)
