@@ -6,7 +6,7 @@ RUNTIME := $(VENV)/.runtime-installed
 DEV := $(VENV)/.dev-installed
 BENCHENV := $(VENV)/.bench-installed
 
-.PHONY: help simulate test derive check-generated bench robustness lint clean
+.PHONY: help simulate test derive check-generated review bench robustness lint clean
 
 help:
 	@echo "make simulate   set up .venv, run thesis into results/ and thesis-corrected into results/thesis-corrected/"
@@ -30,12 +30,17 @@ $(DEV): pyproject.toml | $(PY)
 simulate: $(RUNTIME)
 	$(PY) -m flatsim simulate --scenario thesis-corrected --out results/thesis-corrected --no-animation
 	$(PY) -m flatsim simulate --scenario thesis --out results --compare results/thesis-corrected
+	$(PY) -m review
 
 derive: $(DEV)
 	$(PY) -m derive
 
 check-generated: $(DEV)
 	$(PY) -m derive --check
+
+# The review stage (review/): measures with flatsim what needs a simulation, writes docs/ERRATA.md, docs/errata.json.
+review: $(RUNTIME)
+	$(PY) -m review
 
 lint: $(DEV)
 	$(PY) -m ruff check .

@@ -12,9 +12,9 @@ import sys
 import time
 from pathlib import Path
 
-from derive.build import ROOT, compare, render, write
+from derive.build import PINNED, ROOT, compare, render, write
 
-PINNED = {"sympy": "1.14.0", "casadi": "3.8.2"}
+__all__ = ["PINNED", "main"]
 
 
 def main(argv: list[str] | None = None) -> int:

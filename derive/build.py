@@ -1,39 +1,76 @@
-"""Assemble every generated file, write them atomically, and compare with a folder."""
+"""Assemble every generated file, write them atomically, and compare with a folder.
+
+Imports SymPy and ``derive`` only (never :mod:`flatsim`): ``generated/`` is a function of
+``derive/**/*.py`` and the pinned SymPy, both recorded in ``MANIFEST.json``.
+"""
 
 from __future__ import annotations
 
 import os
 import tempfile
+from concurrent.futures import ProcessPoolExecutor
 from pathlib import Path
 
 from derive.catalog import specs
 from derive.document import equations_markdown
 from derive.emit import HEADER, casadi_module, manifest, numpy_module
+from derive.errata.collect import errata_files
+from derive.flatness import flat_to_state
 
 ROOT = Path(__file__).resolve().parent.parent
 MANIFEST = "MANIFEST.json"
+#: versions that shape ``generated/``: SymPy prints it; the CasADi module is emitted for this CasADi
+PINNED = {"sympy": "1.14.0", "casadi": "3.8.2"}
 
 INIT = (
     HEADER.format(source="derive/build.py")
-    + '"""Code emitted by ``make derive``: ``numpy_model`` and ``casadi_model``. Never edit."""\n'
+    + '"""Code emitted by ``make derive``: ``numpy_model`` and ``casadi_model`` (the model), and\n'
+    + '``printed_model`` (eqs 23-24 as printed, for the review stage only). Never edit."""\n'
 )
 
 
-def render() -> dict[str, str]:
-    """All generated files as ``{relative name: text}``, manifest last."""
+def model_files() -> dict[str, str]:
+    """The model: NumPy and CasADi modules and ``EQUATIONS.md``, from one catalog."""
     catalog = specs()
-    files = {
-        "__init__.py": INIT,
+    return {
         "numpy_model.py": numpy_module(catalog),
         "casadi_model.py": casadi_module(catalog),
         "EQUATIONS.md": equations_markdown(catalog),
     }
-    from derive.errata import errata_files
 
-    files.update(errata_files())
-    sources = sorted((ROOT / "derive").glob("*.py"))
-    files[MANIFEST] = manifest(files, sources, ROOT)
+
+def render(workers: int = 2) -> dict[str, str]:
+    """All generated files as ``{relative name: text}``, manifest last.
+
+    The model and the errata share the derivation up to the flatness maps, then are
+    independent; with ``workers > 1`` (and more than one CPU) the shared part is derived
+    once and the errata are rendered in a second process (forked with the derivation's
+    caches where the platform forks) while this one renders the model, which cuts the wall
+    time of ``make derive`` by a third. Each part is a pure function of ``derive/``, so the
+    output is the same either way.
+    """
+    if workers > 1 and (os.cpu_count() or 1) > 1:
+        flat_to_state()  # the shared, most expensive derivation: once, before forking
+        with ProcessPoolExecutor(max_workers=1) as pool:
+            errata = pool.submit(errata_files)
+            parts = {**model_files(), **errata.result()}
+    else:
+        parts = {**model_files(), **errata_files()}
+    files = {"__init__.py": INIT, **parts}
+    files[MANIFEST] = manifest(files, sources(), ROOT, versions())
     return files
+
+
+def sources() -> list[Path]:
+    """Every input that shapes ``generated/``: all of ``derive/**/*.py``."""
+    return sorted((ROOT / "derive").rglob("*.py"))
+
+
+def versions() -> dict[str, str]:
+    """The SymPy that printed this output, and the CasADi the CasADi module is emitted for."""
+    import sympy
+
+    return {"sympy": sympy.__version__, "casadi (target)": PINNED["casadi"]}
 
 
 def write(files: dict[str, str], out: Path) -> None:

@@ -34,9 +34,9 @@ class Out:
     doc: str
 
 
-@dataclass(frozen=True)
+@dataclass(frozen=True, eq=False)
 class Spec:
-    """One generated function."""
+    """One generated function (hashed by identity, so its emission can be cached)."""
 
     name: str
     summary: str

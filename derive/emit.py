@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import hashlib
 import json
+from functools import cache
 from pathlib import Path
 
 import sympy as sp
@@ -51,8 +52,9 @@ def _shape(m: sp.Matrix) -> str:
     return f"(..., {m.shape[0]}, {m.shape[1]})" if _is_matrix(m) else f"(..., {m.shape[0]})"
 
 
+@cache
 def _cse(spec: Spec) -> tuple[list[tuple[sp.Symbol, sp.Expr]], list[sp.Matrix]]:
-    """Common subexpressions of all outputs of one function, in canonical order."""
+    """Common subexpressions of all outputs of one function, in canonical order (once for both printers)."""
     exprs = [e for out in spec.outs for e in out.exprs]
     reps, reduced = sp.cse(exprs, symbols=sp.numbered_symbols("c"), order="canonical")
     mats, k = [], 0
@@ -225,11 +227,12 @@ def sha256(text: str) -> str:
     return hashlib.sha256(text.encode()).hexdigest()
 
 
-def manifest(files: dict[str, str], sources: list[Path], root: Path) -> str:
-    """JSON manifest: the derivation sources and the emitted files, each with its SHA-256."""
+def manifest(files: dict[str, str], sources: list[Path], root: Path, versions: dict[str, str]) -> str:
+    """JSON manifest: the derivation sources, the tool versions and the emitted files, with SHA-256s."""
     data = {
         "generated_by": "make derive (python -m derive)",
         "sources": {p.relative_to(root).as_posix(): sha256(p.read_text()) for p in sources},
+        "versions": versions,
         "files": {name: sha256(text) for name, text in sorted(files.items())},
     }
     return json.dumps(data, indent=2, sort_keys=True) + "\n"

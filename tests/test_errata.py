@@ -1,9 +1,11 @@
-"""The errata verdicts, reached independently of derive/errata.py.
+"""The symbolic errata verdicts, reached independently of derive/errata/.
 
 Each ``differs`` is shown by evaluating the printed form (coded here from the
 dissertation's text) and the derived one (the generated model, or elementary geometry)
 at a concrete point; each ``matches`` by equality at random points. ``generated/errata.json``
-must carry the same verdicts (and the regeneration test keeps it current).
+(the symbolic stage's record) must carry the same verdicts (and the regeneration test keeps
+it current). What needs a simulation (Table 6, the measured consequences) is tested in
+``tests/test_review.py``.
 """
 
 from __future__ import annotations
@@ -24,8 +26,14 @@ from flatsim.planning import eq47_matrix, polynomial_coefficients, thesis_plan
 
 from conftest import random_flat, random_states
 
-ERRATA = json.loads((ROOT / "generated" / "errata.json").read_text())
+RECORD = json.loads((ROOT / "generated" / "errata.json").read_text())
+ERRATA = RECORD["verdicts"]
 VERDICT = {e["ref"]: e["verdict"] for e in ERRATA}
+RECORD_KEYS = {"ref", "verdict", "quote", "line", "printed", "derived", "difference", "detail", "consequence", "rules",
+               "measured_by_review"}
+REQUIRED = ["eq 1", "eq 2", "eqs 6-8", "eq 9", "eq 10", "eq 11", "eq 13", "eq 19", "eq 23", "eq 24", "eq 27",
+            "eq 28", "eq 29", "eq 30", "eq 36", "eq 38", "eq 39", "eq 40", "eq 47", "eq 48", "eqs 51-56", "eq 59",
+            "eqs 60-61", "eq 68", "table 3", "table 4", "table 5", "table 6", "eqs 27-28"]
 P = RobotParams()  # Table 3
 m, I, b, d, r = P.as_array()
 HEADING = math.atan2(0.5, 1.5)  # direction of the Table 4 straight line
@@ -36,29 +44,38 @@ def wrap(a):
 
 
 # ------------------------------------------------------------------ the file
-def test_json_layout_and_coverage():
+def test_record_layout_and_coverage():
+    assert set(RECORD) == {"verdicts", "claims", "notation"}
     refs = [e["ref"] for e in ERRATA]
     assert len(refs) == len(set(refs)), "one entry per ref"
     for e in ERRATA:
-        assert set(e) == {"ref", "verdict", "printed", "derived", "detail"}
+        assert set(e) == RECORD_KEYS
         assert re.fullmatch(r"(eq \d+|eqs \d+-\d+|table \d+)", e["ref"]), e["ref"]
         assert e["verdict"] in {"matches", "differs", "not comparable"}
-        assert e["printed"] and e["derived"] and e["detail"]
-    required = ["eq 1", "eq 2", "eqs 6-8", "eq 9", "eq 10", "eq 11", "eq 13", "eq 19", "eq 23", "eq 24", "eq 27",
-                "eq 28", "eq 29", "eq 30", "eq 36", "eq 38", "eq 39", "eq 40", "eq 47", "eq 48", "eqs 51-56", "eq 59",
-                "eqs 60-61", "eq 68", "table 3", "table 4", "table 5", "table 6", "eqs 27-28"]
-    assert not [ref for ref in required if ref not in VERDICT]
+        assert e["printed"] and e["derived"] and e["detail"] and e["quote"] and e["line"] > 0
+    assert not [ref for ref in REQUIRED if ref not in VERDICT]
+    keys = [c["key"] for c in RECORD["claims"]]
+    assert keys == [c.key for c in printed.CLAIMS]
 
 
-def test_every_differs_states_a_consequence():
+def test_every_differs_states_a_consequence_or_leaves_it_to_the_review():
     for e in ERRATA:
         if e["verdict"] == "differs":
-            assert "Consequence:" in e["detail"], e["ref"]
+            assert bool(e["consequence"]) != e["measured_by_review"], e["ref"]
+    measured = sorted(e["ref"] for e in ERRATA if e["measured_by_review"])
+    assert measured == ["eq 23", "eq 24", "eq 68", "table 4", "table 6"]  # integrations and simulations only
+
+
+def test_table6_is_left_to_the_review_stage():
+    """Simulated numbers: nothing symbolic decides them, and derive/ does not restate them."""
+    e = next(e for e in ERRATA if e["ref"] == "table 6")
+    assert e["verdict"] == "not comparable" and e["measured_by_review"]
+    assert not printed.table_6().data and "0.035" not in e["printed"]
 
 
 def test_errata_markdown_has_every_ref_and_header():
     text = (ROOT / "generated" / "ERRATA.md").read_text()
-    assert "do not edit" in text.splitlines()[0]
+    assert "do not edit" in text.splitlines()[0] and "make derive" in text.splitlines()[0]
     for e in ERRATA:
         assert f"### {e['ref']}: {e['verdict']}" in text
 
@@ -183,17 +200,6 @@ def test_table5_follower1_start_is_not_at_its_distance():
     goal_f1 = np.array([1.5, 0.5]) - 0.52 * np.array([math.cos(0.2276), math.sin(0.2276)])
     assert np.max(np.abs(goal_f1 - [1.0, 0.33])) > 0.05
     assert VERDICT["table 5"] == "differs"
-
-
-def test_table6_pid_range_is_not_reproduced():
-    from flatsim import scenarios, simulate
-
-    result = simulate.run(scenarios.load("thesis"))
-    leader = result.states["pid_as_printed"]["leader"]
-    follower = result.states["pid_as_printed"]["follower1"]
-    dist = np.hypot(*(leader[:, :2] - follower[:, :2]).T)
-    assert np.max(np.abs(dist - 0.52)) > 0.1  # printed PID range stays within 0.035 m
-    assert VERDICT["table 6"] == "differs"
 
 
 # -------------------------------------------------------------- matches

@@ -51,6 +51,31 @@ def test_check_command_exits_nonzero_on_stale_folder(tmp_path):
     assert "EQUATIONS.md" in proc.stderr and "make derive" in proc.stderr
 
 
+def test_derive_imports_no_flatsim_and_reproduces_generated():
+    """derive is SymPy only: with flatsim (and the review stage) unimportable it renders everything."""
+    code = (
+        "import sys\n"
+        "for name in ('flatsim', 'review', 'generated'):\n"
+        "    sys.modules[name] = None\n"
+        "from derive.build import ROOT, compare, render\n"
+        "problems = compare(render(), ROOT / 'generated')\n"
+        "assert not problems, problems\n"
+        "loaded = sorted(m for m, mod in sys.modules.items() if mod is not None and m.split('.')[0] in "
+        "('flatsim', 'review', 'generated'))\n"
+        "assert not loaded, loaded\n"
+    )
+    proc = subprocess.run([sys.executable, "-c", code], cwd=ROOT, capture_output=True, text=True, timeout=300)
+    assert proc.returncode == 0, proc.stderr[-2000:]
+
+
+def test_manifest_hashes_every_input():
+    manifest = json.loads((GENERATED / MANIFEST).read_text())
+    sources = {p.relative_to(ROOT).as_posix() for p in (ROOT / "derive").rglob("*.py")}
+    assert set(manifest["sources"]) == sources  # every derive module, subpackages included
+    assert "derive/errata/compare.py" in sources
+    assert manifest["versions"]["sympy"] == PINNED["sympy"]
+
+
 def test_manifest_hashes_every_file():
     manifest = json.loads((GENERATED / MANIFEST).read_text())
     assert manifest["files"], "manifest lists no files"

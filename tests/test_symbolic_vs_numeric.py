@@ -7,12 +7,14 @@ import pytest
 import sympy as sp
 
 from derive.catalog import specs
+from derive.errata import printed_models
 from flatsim import model
-from flatsim._generated import numpy_model
+from flatsim._generated import numpy_model, printed_model
 
 from conftest import random_flat, random_params, random_states
 
 SPECS = {s.name: s for s in specs()}
+PRINTED_SPECS = {s.name: s for s in printed_models.specs()}
 N = 64
 
 
@@ -86,3 +88,13 @@ def test_numpy_functions_broadcast_over_batch_axes(rng):
     assert out.shape == (3, 4, 5)
     one = model.dynamics(states[1, 2], torque[1, 2], params)
     np.testing.assert_array_equal(out[1, 2], one)
+
+
+@pytest.mark.parametrize("name", list(PRINTED_SPECS))
+def test_printed_model_matches_the_transcription(name, rng):
+    """generated/printed_model.py is the normalised transcription of eqs 23-24, evaluated by lambdify."""
+    spec = PRINTED_SPECS[name]
+    inputs = [draw(a, rng) for a in spec.args]
+    got = getattr(printed_model, name)(*inputs)
+    (want,) = symbolic(spec, inputs)
+    close(got, want, name)
