@@ -47,6 +47,7 @@ lint: $(DEV)
 
 test: $(DEV)
 	$(PY) -m ruff check .
+	$(PY) -m mypy
 	$(PY) -m pytest -q
 
 $(BENCHENV): pyproject.toml | $(PY)

@@ -19,6 +19,7 @@ from flatsim.scenarios.types import (
     DEFAULT_DT,
     DISTURBANCES,
     FLATNESS_GAINS,
+    FOLLOW_MODES,
     LEADER_CONTROLLERS,
     PID_GAINS,
     PLANTS,
@@ -31,7 +32,7 @@ from flatsim.scenarios.types import (
 )
 
 __all__ = [
-    "CONTROLLERS", "DEFAULT_DT", "DEFAULT_FLATNESS", "DEFAULT_PID", "DISTURBANCES", "FLATNESS_GAINS",
+    "CONTROLLERS", "DEFAULT_DT", "DEFAULT_FLATNESS", "DEFAULT_PID", "DISTURBANCES", "FLATNESS_GAINS", "FOLLOW_MODES",
     "LEADER_CONTROLLERS", "PID_GAINS", "PLANTS", "Follower", "Formation", "Leader", "Perturbations", "Scenario",
     "ScenarioError", "TorqueLevel", "available", "expand_formation", "formation", "from_mapping", "load",
     "shipped_mapping", "torque_level_from",

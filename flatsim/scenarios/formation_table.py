@@ -14,7 +14,7 @@ import numpy as np
 
 from flatsim import formations as fm
 from flatsim import thesis
-from flatsim.scenarios.types import ScenarioError
+from flatsim.scenarios.types import FOLLOW_MODES, ScenarioError
 from flatsim.schema import Table, default_of
 
 #: follower gains of a formation unless overridden (follower 1 of sections 5.2.2.1-5.2.2.2)
@@ -30,7 +30,8 @@ class Formation:
     offsets ``[forward, left]`` per follower; ``spacing`` (m) between neighbours;
     ``topology``: a name of :func:`flatsim.formations.parents` or the parent index of each
     follower (0 = leader); ``l_phi``: explicit ``[l, phi]`` per follower (eq 27) instead
-    of a shape; ``flatness`` and ``pid``: gains of every follower.
+    of a shape; ``flatness`` and ``pid``: gains of every follower; ``follow``: ``"pose"`` or
+    ``"reference"`` for every follower (see :class:`flatsim.scenarios.Follower`).
     """
 
     n_followers: int
@@ -38,6 +39,7 @@ class Formation:
     spacing: float = 0.5
     topology: str | list[Any] = "leader"
     l_phi: list[Any] | None = None
+    follow: str = "pose"
 
 
 def expand_formation(f: Table, leader_start: tuple[float, float, float]) -> list[dict[str, Any]]:
@@ -49,6 +51,7 @@ def expand_formation(f: Table, leader_start: tuple[float, float, float]) -> list
     l_phi = f.get("l_phi", "any", default=default_of(Formation, "l_phi"))
     flat = f.get("flatness", "any", default=DEFAULT_FLATNESS)
     pid = f.get("pid", "any", default=DEFAULT_PID)
+    follow = f.choice("follow", FOLLOW_MODES, "follow mode", default_of(Formation, "follow"))
     f.done()
     try:
         par = fm.parents(topology, n) if isinstance(topology, str) else [int(p) for p in topology]
@@ -72,6 +75,7 @@ def expand_formation(f: Table, leader_start: tuple[float, float, float]) -> list
     names = ["leader", *[f"follower{i}" for i in range(1, n + 1)]]
     return [
         {"name": names[i], "l": float(lp[i - 1, 0]), "phi": float(lp[i - 1, 1]),
-         "start": [float(v) for v in starts[i - 1]], "parent": names[par[i - 1]], "flatness": flat, "pid": pid}
+         "start": [float(v) for v in starts[i - 1]], "parent": names[par[i - 1]], "flatness": flat, "pid": pid,
+         "follow": follow}
         for i in range(1, n + 1)
     ]

@@ -21,6 +21,7 @@ from flatsim.scenarios.types import (
     DEFAULT_DT,
     DISTURBANCES,
     FLATNESS_GAINS,
+    FOLLOW_MODES,
     LEADER_CONTROLLERS,
     PID_GAINS,
     PLANTS,
@@ -128,6 +129,7 @@ def _followers(top: Table, leader: Leader, controllers: tuple[str, ...]) -> tupl
             parent=t.get("parent", "str", default=default_of(Follower, "parent")),
             flatness=_gains(t, "flatness", FLATNESS_GAINS, needs_flat),
             pid=_gains(t, "pid", PID_GAINS, needs_pid),
+            follow=t.choice("follow", FOLLOW_MODES, "follow mode", default_of(Follower, "follow")),
         ))
         t.done()
     _check_names(followers)

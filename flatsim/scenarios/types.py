@@ -8,6 +8,8 @@ from __future__ import annotations
 
 from dataclasses import dataclass, field
 
+from flatsim.control import FLAT_GAINS
+from flatsim.control import PID_GAINS as PID_GAINS  # re-exported: the gain names of eq 68
 from flatsim.params import RobotParams
 
 #: follower controllers that can be compared side by side (section 5.2)
@@ -15,9 +17,8 @@ CONTROLLERS = ("open_loop", "pid_as_printed", "pid", "flatness")
 #: the leader's controllers (section 4.4, or none)
 LEADER_CONTROLLERS = ("flatness", "open_loop")
 #: names of the flatness gains of eqs 51-52 and 63-64, in the order the control law reads them
-FLATNESS_GAINS = ("rho0_x", "rho1_x", "rho0_y", "rho1_y")
+FLATNESS_GAINS = FLAT_GAINS  # gain names of the flatness law (one definition: flatsim.control)
 #: names of the PID gains of eq 68, in the order the control law reads them
-PID_GAINS = ("kp_x", "ki_x", "kd_x", "kp_y", "ki_y", "kd_y")
 PLANTS = ("kinematic", "torque")
 DISTURBANCES = ("constant", "sinusoid", "random")
 #: s, the fixed RK4 step when a scenario gives no ``dt`` (section 4.3's simulations)
@@ -30,7 +31,13 @@ class ScenarioError(ValueError):
 
 @dataclass(frozen=True)
 class Follower:
-    """One follower: formation geometry ``(l, phi)`` (eq 27), start pose, gains."""
+    """One follower: formation geometry ``(l, phi)`` (eq 27), start pose, gains.
+
+    ``follow`` says what the follower's reference (eqs 28-30) is built on: ``"pose"``, its
+    parent's measured pose and motion (the dissertation's leader-follower scheme), or
+    ``"reference"``, its parent's own *reference*, relayed down the chain so that every
+    reference rests on the leader's measured pose and the composed offsets (string-stable).
+    """
 
     name: str
     l: float  # noqa: E741 (the dissertation's symbol)
@@ -39,6 +46,11 @@ class Follower:
     parent: str = "leader"
     flatness: dict[str, float] = field(default_factory=dict)
     pid: dict[str, float] = field(default_factory=dict)
+    follow: str = "pose"
+
+
+#: what a follower's reference is built on (see :class:`Follower`)
+FOLLOW_MODES = ("pose", "reference")
 
 
 @dataclass(frozen=True)
