@@ -7,6 +7,7 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from flatsim import RobotParams, model
+from flatsim.integrate import rk4_stages
 
 from conftest import random_flat, random_params, random_states
 
@@ -81,11 +82,6 @@ def test_integrating_flat_torques_reproduces_flat_trajectory(seed):
     x = states[0]
     worst = 0.0
     for k in range(n - 1):
-        t0, th, t1 = torques[2 * k], torques[2 * k + 1], torques[2 * k + 2]
-        k1 = model.dynamics(x, t0, p)
-        k2 = model.dynamics(x + h / 2 * k1, th, p)
-        k3 = model.dynamics(x + h / 2 * k2, th, p)
-        k4 = model.dynamics(x + h * k3, t1, p)
-        x = x + h / 6 * (k1 + 2 * k2 + 2 * k3 + k4)
+        x, _ = rk4_stages(lambda z, tau: model.dynamics(z, tau, p), x, h, *torques[2 * k : 2 * k + 3])
         worst = max(worst, float(np.max(np.abs(x[:2] - jets[2 * k + 2, 0]))))
     assert worst < 1e-6
