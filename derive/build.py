@@ -12,7 +12,7 @@ from concurrent.futures import ProcessPoolExecutor
 from pathlib import Path
 
 from derive.catalog import specs
-from derive.document import equations_markdown
+from derive.document import equations_markdown, numbers_by_function
 from derive.emit import HEADER, casadi_module, manifest, numpy_module
 from derive.errata.collect import errata_files
 from derive.flatness import flat_to_state
@@ -32,9 +32,10 @@ INIT = (
 def model_files() -> dict[str, str]:
     """The model: NumPy and CasADi modules and ``EQUATIONS.md``, from one catalog."""
     catalog = specs()
+    numbers = numbers_by_function()
     return {
-        "numpy_model.py": numpy_module(catalog),
-        "casadi_model.py": casadi_module(catalog),
+        "numpy_model.py": numpy_module(catalog, numbers),
+        "casadi_model.py": casadi_module(catalog, numbers),
         "EQUATIONS.md": equations_markdown(catalog),
     }
 

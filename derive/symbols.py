@@ -41,6 +41,16 @@ lam = sp.Symbol("lambda", real=True)
 # Leader-follower geometry (eq 27): separation distance and bearing.
 l_ref, phi_ref = sp.symbols("l phi", real=True)
 
+# Named intermediate quantities of the compact forms (:mod:`derive.named`); the generated
+# code computes them under these names, EQUATIONS.md prints them under the LaTeX names below.
+h_1, h_2, n_1, n_2 = sp.symbols("h_1 h_2 n_1 n_2", real=True)
+nu_eps, nu_eps_dot = sp.symbols("nu_eps nu_eps_dot", real=True)
+u_1, u_2, w_1, w_2 = sp.symbols("u_1 u_2 w_1 w_2", real=True)
+alpha = sp.Symbol("alpha", real=True)
+sigma, sigma_dot, sigma_ddot = sp.symbols("sigma sigma_dot sigma_ddot", real=True)
+kappa, kappa_dot, kappa_ddot = sp.symbols("kappa kappa_dot kappa_ddot", real=True)
+beta, dx_ji, dy_ji = sp.symbols("beta dx_ji dy_ji", real=True)
+
 #: highest flat-output derivative that appears anywhere (F'''' for the formation maps)
 FLAT_ORDER = 4
 
@@ -111,11 +121,28 @@ def latex_names() -> dict[sp.Symbol, str]:
         lam: r"\lambda",
         l_ref: r"l^{ref}",
         phi_ref: r"\phi^{ref}",
+        h_1: "h_1", h_2: "h_2", n_1: "n_1", n_2: "n_2",
+        nu_eps: r"\nu_\epsilon", nu_eps_dot: r"\dot\nu_\epsilon",
+        u_1: "u_1", u_2: "u_2", w_1: "w_1", w_2: "w_2", alpha: r"\alpha",
+        sigma: r"\sigma", sigma_dot: r"\dot\sigma", sigma_ddot: r"\ddot\sigma",
+        kappa: r"\kappa", kappa_dot: r"\dot\kappa", kappa_ddot: r"\ddot\kappa",
+        beta: r"\beta", dx_ji: r"\Delta x", dy_ji: r"\Delta y",
+        sp.Symbol("theta_j", real=True): r"\theta_j",
+        sp.Symbol("theta_j_dot", real=True): r"\dot\theta_j",
+        sp.Symbol("theta_j_ddot", real=True): r"\ddot\theta_j",
+        sp.Symbol("theta_j_dddot", real=True): r"\dddot\theta_j",
+        sp.Symbol("x_i", real=True): "x_i", sp.Symbol("y_i", real=True): "y_i",
+        sp.Symbol("x_j", real=True): "x_j", sp.Symbol("y_j", real=True): "y_j",
+        sp.Symbol("delta_1", real=True): r"\delta_1", sp.Symbol("delta_2", real=True): r"\delta_2",
+        sp.Symbol("delta_1_dot", real=True): r"\dot\delta_1", sp.Symbol("delta_2_dot", real=True): r"\dot\delta_2",
+        sp.Symbol("mu_1", real=True): r"\mu_1", sp.Symbol("mu_2", real=True): r"\mu_2",
+        sp.Symbol("epsilon", positive=True): r"\epsilon",
+        sp.Symbol("a", real=True): "a", sp.Symbol("a_dot", real=True): r"\dot a",
     }
     accents = ["", r"\dot", r"\ddot", r"\dddot", r"\ddddot"]
     for prefix, tex in (("F", "F"), ("L", "F^{j}")):
         for k, row in enumerate(flat_symbols(prefix)):
             for i, s in enumerate(row):
                 base = f"{tex}_{{{i + 1}}}"
-                names[s] = base if k == 0 else f"{accents[k]}{{{base}}}"
+                names[s] = base if k == 0 else f"{accents[k]} {base}"
     return names

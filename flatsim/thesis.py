@@ -26,6 +26,12 @@ TABLE6 = {
     "flatness": {"distance_error": (0.018, 0.0), "bearing_error": (0.1, 0.0)},
 }
 
+#: Section 5.2.2.1: follower 2's PID error ranges (follower 1's are Table 6's), as printed: (low, high), m and rad
+FOLLOWER2_PID_RANGES = {"distance_error": (-0.035, 0.028), "bearing_error": (-0.06, 0.05)}
+
+#: Section 4.4 (Figure 13): the open-loop end point (x m, y m), as printed
+FIG13_END = (0.78, 1.25)
+
 #: Flatness gains (eqs 51-52, 63-64) ``rho0_x, rho1_x, rho0_y, rho1_y``: section 4.4 (leader)
 #: and sections 5.2.2.1-5.2.2.2 (followers)
 FLATNESS_GAINS = {

@@ -11,7 +11,12 @@ import casadi as ca
 
 
 def _dynamics():
-    """Build the CasADi Function ``dynamics``: Reduced torque model: state derivative."""
+    """Build the CasADi Function ``dynamics``: Reduced torque model: state derivative.
+
+    Dissertation eqs 20-24 (derived; eqs 23-24 as printed have sign and factor errors). Formula: (G12)
+    in generated/EQUATIONS.md. Same inputs (and units) and named quantities as numpy_model.dynamics;
+    operations after CSE: 5 additions, 14 multiplications, 3 divisions, 2 function calls (cos 1, sin 1).
+    """
     state = ca.SX.sym("state", 5)
     torque = ca.SX.sym("torque", 2)
     params = ca.SX.sym("params", 5)
@@ -43,7 +48,12 @@ def _dynamics():
 
 
 def _inverse_dynamics():
-    """Build the CasADi Function ``inverse_dynamics``: Wheel torques that produce given rates of the quasi-velocities."""
+    """Build the CasADi Function ``inverse_dynamics``: Wheel torques that produce given rates of the quasi-velocities.
+
+    Dissertation eq 19 solved for tau. Formula: (G13) in generated/EQUATIONS.md. Same inputs (and units)
+    and named quantities as numpy_model.inverse_dynamics; operations after CSE: 5 additions, 13
+    multiplications, 1 divisions, 0 function calls.
+    """
     state = ca.SX.sym("state", 5)
     rates = ca.SX.sym("rates", 2)
     params = ca.SX.sym("params", 5)
@@ -72,7 +82,12 @@ def _inverse_dynamics():
 
 
 def _constraint_force():
-    """Build the CasADi Function ``constraint_force``: Lateral constraint force lambda of the no-side-slip constraint."""
+    """Build the CasADi Function ``constraint_force``: Lateral constraint force lambda of the no-side-slip constraint.
+
+    Dissertation eq 12 with eq 1 differentiated. Formula: (G6) in generated/EQUATIONS.md. Same inputs
+    (and units) and named quantities as numpy_model.constraint_force; operations after CSE: 3 additions,
+    10 multiplications, 1 divisions, 0 function calls.
+    """
     state = ca.SX.sym("state", 5)
     torque = ca.SX.sym("torque", 2)
     params = ca.SX.sym("params", 5)
@@ -98,7 +113,12 @@ def _constraint_force():
 
 
 def _wheel_speeds():
-    """Build the CasADi Function ``wheel_speeds``: Wheel spin rates from forward speed and yaw rate."""
+    """Build the CasADi Function ``wheel_speeds``: Wheel spin rates from forward speed and yaw rate.
+
+    Dissertation eq 11. Formula: (G14) in generated/EQUATIONS.md. Same inputs (and units) and named
+    quantities as numpy_model.wheel_speeds; operations after CSE: 2 additions, 3 multiplications, 1
+    divisions, 0 function calls.
+    """
     v_bar = ca.SX.sym("v_bar", 2)
     params = ca.SX.sym("params", 5)
     v = v_bar[0]
@@ -120,7 +140,13 @@ def _wheel_speeds():
 
 
 def _flat_to_state():
-    """Build the CasADi Function ``flat_to_state``: Torque-model state and wheel torques from the flat outputs F..F'''."""
+    """Build the CasADi Function ``flat_to_state``: Torque-model state and wheel torques from the flat outputs F..F'''.
+
+    Dissertation eq 39 extended to the torque model (eq 19). Formula: (G21, G22) in
+    generated/EQUATIONS.md. Same inputs (and units) and named quantities as numpy_model.flat_to_state;
+    operations after CSE: 10 additions, 27 multiplications, 2 divisions, 2 function calls (atan2 1, sqrt
+    1).
+    """
     flat = ca.SX.sym("flat", 4, 2)
     params = ca.SX.sym("params", 5)
     F1 = flat[0, 0]
@@ -136,26 +162,31 @@ def _flat_to_state():
     b = params[2]
     d = params[3]
     r = params[4]
-    c0 = F1_d1**2 + F2_d1**2
-    c1 = ca.sqrt(c0)
-    c2 = F1_d1*F2_d2 - F1_d2*F2_d1
-    c3 = c0**(9/2)*c2*d*m
-    c4 = b*c0**(5/2)*m*(-c0**2*(F1_d1*F1_d2 + F2_d1*F2_d2) + c1*c2**2*d)
-    c5 = 2*c2
-    c6 = c0**3*(I + d**2*m)*(F1_d2*(F1_d1*c5 - F2_d2*c0) + F2_d2*(F1_d2*c0 + F2_d1*c5) - c0*(F1_d1*F2_d3 - F1_d3*F2_d1))
-    c7 = (1/2)*r/(b*c0**5)
+    v = ca.sqrt(F1_d1**2 + F2_d1**2)
+    theta = ca.atan2(F2_d1, F1_d1)
+    c0 = 1/v
+    h_1 = F1_d1*c0
+    h_2 = F2_d1*c0
+    n_1 = -h_2
+    n_2 = h_1
+    v_dot = F1_d2*h_1 + F2_d2*h_2
+    omega = c0*(F1_d2*n_1 + F2_d2*n_2)
+    omega_dot = -c0*(F1_d3*h_2 - F2_d3*h_1 + 2*omega*v_dot)
+    c1 = b*m*(d*omega**2 - v_dot)
+    c2 = d*m*omega*v + omega_dot*(I + d**2*m)
+    c3 = (1/2)*r/b
     return ca.Function(
         "flat_to_state",
         [flat, params],
         [ca.vertcat(
             F1,
             F2,
-            ca.atan2(F2_d1, F1_d1),
-            c1,
-            c2/c0,
+            theta,
+            v,
+            omega,
         ), ca.vertcat(
-            -c7*(-c3 + c4 + c6),
-            -c7*(c3 + c4 - c6),
+            c3*(-c1 + c2),
+            c3*(-c1 - c2),
         )],
         ["flat", "params"],
         ["state", "torque"],
@@ -163,7 +194,12 @@ def _flat_to_state():
 
 
 def _state_to_flat():
-    """Build the CasADi Function ``state_to_flat``: Flat outputs F, F', F'' from the torque-model state and torques."""
+    """Build the CasADi Function ``state_to_flat``: Flat outputs F, F', F'' from the torque-model state and torques.
+
+    Dissertation eq 40 (corrected) with eq 23 (derived). Formula: (G23) in generated/EQUATIONS.md. Same
+    inputs (and units) and named quantities as numpy_model.state_to_flat; operations after CSE: 4
+    additions, 12 multiplications, 1 divisions, 2 function calls (cos 1, sin 1).
+    """
     state = ca.SX.sym("state", 5)
     torque = ca.SX.sym("torque", 2)
     params = ca.SX.sym("params", 5)
@@ -177,21 +213,19 @@ def _state_to_flat():
     m = params[0]
     d = params[3]
     r = params[4]
-    c0 = ca.cos(theta)
-    c1 = c0*v
-    c2 = ca.sin(theta)
-    c3 = c2*v
-    c4 = d*omega**2
-    c5 = 1/(m*r)
-    c6 = c0*c5
-    c7 = c2*c5
+    h_1 = ca.cos(theta)
+    h_2 = ca.sin(theta)
+    n_1 = -h_2
+    n_2 = h_1
+    v_dot = (d*m*omega**2*r + tau_l + tau_r)/(m*r)
+    c0 = omega*v
     return ca.Function(
         "state_to_flat",
         [state, torque, params],
         [ca.vertcat(
             ca.horzcat(x, y),
-            ca.horzcat(c1, c3),
-            ca.horzcat(c0*c4 - c3*omega + c6*tau_l + c6*tau_r, c1*omega + c2*c4 + c7*tau_l + c7*tau_r),
+            ca.horzcat(h_1*v, h_2*v),
+            ca.horzcat(c0*n_1 + h_1*v_dot, c0*n_2 + h_2*v_dot),
         )],
         ["state", "torque", "params"],
         ["flat"],
@@ -199,7 +233,12 @@ def _state_to_flat():
 
 
 def _kin_dynamics():
-    """Build the CasADi Function ``kin_dynamics``: Extended kinematic model with v as a state."""
+    """Build the CasADi Function ``kin_dynamics``: Extended kinematic model with v as a state.
+
+    Dissertation eq 37. Formula: (G15) in generated/EQUATIONS.md. Same inputs (and units) and named
+    quantities as numpy_model.kin_dynamics; operations after CSE: 0 additions, 2 multiplications, 0
+    divisions, 2 function calls (cos 1, sin 1).
+    """
     state = ca.SX.sym("state", 4)
     inputs = ca.SX.sym("inputs", 2)
     theta = state[2]
@@ -221,7 +260,12 @@ def _kin_dynamics():
 
 
 def _kin_flat_to_state():
-    """Build the CasADi Function ``kin_flat_to_state``: Extended kinematic state and input from F, F', F''."""
+    """Build the CasADi Function ``kin_flat_to_state``: Extended kinematic state and input from F, F', F''.
+
+    Dissertation eq 39. Formula: (G17, G18) in generated/EQUATIONS.md. Same inputs (and units) and named
+    quantities as numpy_model.kin_flat_to_state; operations after CSE: 3 additions, 9 multiplications, 1
+    divisions, 2 function calls (atan2 1, sqrt 1).
+    """
     flat = ca.SX.sym("flat", 3, 2)
     F1 = flat[0, 0]
     F2 = flat[0, 1]
@@ -229,19 +273,24 @@ def _kin_flat_to_state():
     F2_d1 = flat[1, 1]
     F1_d2 = flat[2, 0]
     F2_d2 = flat[2, 1]
-    c0 = F1_d1**2 + F2_d1**2
-    c1 = ca.sqrt(c0)
+    v = ca.sqrt(F1_d1**2 + F2_d1**2)
+    theta = ca.atan2(F2_d1, F1_d1)
+    c0 = 1/v
+    h_1 = F1_d1*c0
+    h_2 = F2_d1*c0
+    n_1 = -h_2
+    n_2 = h_1
     return ca.Function(
         "kin_flat_to_state",
         [flat],
         [ca.vertcat(
             F1,
             F2,
-            ca.atan2(F2_d1, F1_d1),
-            c1,
+            theta,
+            v,
         ), ca.vertcat(
-            (F1_d1*F1_d2 + F2_d1*F2_d2)/c1,
-            (F1_d1*F2_d2 - F1_d2*F2_d1)/c0,
+            F1_d2*h_1 + F2_d2*h_2,
+            c0*(F1_d2*n_1 + F2_d2*n_2),
         )],
         ["flat"],
         ["state", "inputs"],
@@ -249,7 +298,12 @@ def _kin_flat_to_state():
 
 
 def _kin_state_to_flat():
-    """Build the CasADi Function ``kin_state_to_flat``: Flat outputs F, F', F'' from the extended kinematic state and input."""
+    """Build the CasADi Function ``kin_state_to_flat``: Flat outputs F, F', F'' from the extended kinematic state and input.
+
+    Dissertation eq 40 (corrected sign in F2''). Formula: (G19) in generated/EQUATIONS.md. Same inputs
+    (and units) and named quantities as numpy_model.kin_state_to_flat; operations after CSE: 2
+    additions, 7 multiplications, 0 divisions, 2 function calls (cos 1, sin 1).
+    """
     state = ca.SX.sym("state", 4)
     inputs = ca.SX.sym("inputs", 2)
     x = state[0]
@@ -258,17 +312,18 @@ def _kin_state_to_flat():
     v = state[3]
     u_bar = inputs[0]
     omega = inputs[1]
-    c0 = ca.cos(theta)
-    c1 = c0*v
-    c2 = ca.sin(theta)
-    c3 = c2*v
+    h_1 = ca.cos(theta)
+    h_2 = ca.sin(theta)
+    n_1 = -h_2
+    n_2 = h_1
+    c0 = omega*v
     return ca.Function(
         "kin_state_to_flat",
         [state, inputs],
         [ca.vertcat(
             ca.horzcat(x, y),
-            ca.horzcat(c1, c3),
-            ca.horzcat(c0*u_bar - c3*omega, c1*omega + c2*u_bar),
+            ca.horzcat(h_1*v, h_2*v),
+            ca.horzcat(c0*n_1 + h_1*u_bar, c0*n_2 + h_2*u_bar),
         )],
         ["state", "inputs"],
         ["flat"],
@@ -276,7 +331,12 @@ def _kin_state_to_flat():
 
 
 def _kin_decouple():
-    """Build the CasADi Function ``kin_decouple``: Inputs [u_bar, omega] that realise F'' = delta (regularised at v = 0)."""
+    """Build the CasADi Function ``kin_decouple``: Inputs [u_bar, omega] that realise F'' = delta (regularised at v = 0).
+
+    Dissertation eq 38 inverted, for eqs 51-52 and 63-64. Formula: (G20) in generated/EQUATIONS.md. Same
+    inputs (and units) and named quantities as numpy_model.kin_decouple; operations after CSE: 3
+    additions, 7 multiplications, 1 divisions, 2 function calls (cos 1, sin 1).
+    """
     state = ca.SX.sym("state", 4)
     delta = ca.SX.sym("delta", 2)
     epsilon = ca.SX.sym("epsilon", 1)
@@ -285,14 +345,17 @@ def _kin_decouple():
     delta_1 = delta[0]
     delta_2 = delta[1]
     epsilon = epsilon[0]
-    c0 = ca.cos(theta)
-    c1 = ca.sin(theta)
+    h_1 = ca.cos(theta)
+    h_2 = ca.sin(theta)
+    n_1 = -h_2
+    n_2 = h_1
+    nu_eps = v/(epsilon**2 + v**2)
     return ca.Function(
         "kin_decouple",
         [state, delta, epsilon],
         [ca.vertcat(
-            c0*delta_1 + c1*delta_2,
-            v*(c0*delta_2 - c1*delta_1)/(epsilon**2 + v**2),
+            delta_1*h_1 + delta_2*h_2,
+            nu_eps*(delta_1*n_1 + delta_2*n_2),
         )],
         ["state", "delta", "epsilon"],
         ["inputs"],
@@ -300,7 +363,12 @@ def _kin_decouple():
 
 
 def _kin_decouple_rate():
-    """Build the CasADi Function ``kin_decouple_rate``: Time derivative of kin_decouple's output along the closed loop."""
+    """Build the CasADi Function ``kin_decouple_rate``: Time derivative of kin_decouple's output along the closed loop.
+
+    Dissertation d/dt of eq 38 inverted. Formula: (G27) in generated/EQUATIONS.md. Same inputs (and
+    units) and named quantities as numpy_model.kin_decouple_rate; operations after CSE: 12 additions, 20
+    multiplications, 2 divisions, 2 function calls (cos 1, sin 1).
+    """
     state = ca.SX.sym("state", 4)
     delta = ca.SX.sym("delta", 2)
     delta_dot = ca.SX.sym("delta_dot", 2)
@@ -312,24 +380,26 @@ def _kin_decouple_rate():
     delta_1_dot = delta_dot[0]
     delta_2_dot = delta_dot[1]
     epsilon = epsilon[0]
-    c0 = epsilon**2
-    c1 = v**2
-    c2 = c0 + c1
-    c3 = ca.sin(theta)
-    c4 = ca.cos(theta)
-    c5 = v**3
-    c6 = c3*delta_1_dot
-    c7 = delta_2**2
-    c8 = 2*theta
-    c9 = ca.sin(c8)
-    c10 = ca.cos(c8)
-    c11 = delta_1**2
+    h_1 = ca.cos(theta)
+    h_2 = ca.sin(theta)
+    n_1 = -h_2
+    n_2 = h_1
+    c0 = epsilon**2 + v**2
+    nu_eps = v/c0
+    c1 = delta_1*h_1
+    c2 = delta_2*h_2
+    u_bar = c1 + c2
+    c3 = delta_1*n_1
+    c4 = delta_2*n_2
+    c5 = c3 + c4
+    omega = c5*nu_eps
+    nu_eps_dot = -u_bar*(-epsilon + v)*(epsilon + v)/c0**2
     return ca.Function(
         "kin_decouple_rate",
         [state, delta, delta_dot, epsilon],
         [ca.vertcat(
-            (c2*(c3*delta_2_dot + c4*delta_1_dot) + v*(c3*delta_1 - c4*delta_2)**2)/c2,
-            (c0*c10*delta_1*delta_2 - 1/2*c0*c11*c9 + c0*c4*delta_2_dot*v - c0*c6*v + (1/2)*c0*c7*c9 - 2*c1*c10*delta_1*delta_2 + c1*c11*c9 - c1*c7*c9 + c4*c5*delta_2_dot - c5*c6)/c2**2,
+            c3*omega + c4*omega + delta_1_dot*h_1 + delta_2_dot*h_2,
+            c5*nu_eps_dot + nu_eps*(-c1*omega - c2*omega + delta_1_dot*n_1 + delta_2_dot*n_2),
         )],
         ["state", "delta", "delta_dot", "epsilon"],
         ["input_rates"],
@@ -337,7 +407,12 @@ def _kin_decouple_rate():
 
 
 def _torque_decouple():
-    """Build the CasADi Function ``torque_decouple``: Rates [a_dot, omega_dot] realising F''' = mu on the torque model extended with a = v_dot."""
+    """Build the CasADi Function ``torque_decouple``: Rates [a_dot, omega_dot] realising F''' = mu on the torque model extended with a = v_dot.
+
+    Dissertation beyond the dissertation: third-order linearisation of eqs 22-24. Formula: (G28) in
+    generated/EQUATIONS.md. Same inputs (and units) and named quantities as numpy_model.torque_decouple;
+    operations after CSE: 5 additions, 11 multiplications, 1 divisions, 2 function calls (cos 1, sin 1).
+    """
     state = ca.SX.sym("state", 5)
     a = ca.SX.sym("a", 1)
     mu = ca.SX.sym("mu", 2)
@@ -349,14 +424,17 @@ def _torque_decouple():
     mu_1 = mu[0]
     mu_2 = mu[1]
     epsilon = epsilon[0]
-    c0 = ca.cos(theta)
-    c1 = ca.sin(theta)
+    h_1 = ca.cos(theta)
+    h_2 = ca.sin(theta)
+    n_1 = -h_2
+    n_2 = h_1
+    nu_eps = v/(epsilon**2 + v**2)
     return ca.Function(
         "torque_decouple",
         [state, a, mu, epsilon],
         [ca.vertcat(
-            c0*mu_1 + c1*mu_2 + omega**2*v,
-            v*(-2*a*omega + c0*mu_2 - c1*mu_1)/(epsilon**2 + v**2),
+            h_1*mu_1 + h_2*mu_2 + omega**2*v,
+            nu_eps*(-2*a*omega + mu_1*n_1 + mu_2*n_2),
         )],
         ["state", "a", "mu", "epsilon"],
         ["rates"],
@@ -364,7 +442,13 @@ def _torque_decouple():
 
 
 def _formation_reference():
-    """Build the CasADi Function ``formation_reference``: Follower reference F_ref..F_ref''' from the leader's flat jet and heading jet."""
+    """Build the CasADi Function ``formation_reference``: Follower reference F_ref..F_ref''' from the leader's flat jet and heading jet.
+
+    Dissertation eqs 28-30 with the leader heading theta_j (see ERRATA). Formula: (G24) in
+    generated/EQUATIONS.md. Same inputs (and units) and named quantities as
+    numpy_model.formation_reference; operations after CSE: 14 additions, 21 multiplications, 0
+    divisions, 2 function calls (cos 1, sin 1).
+    """
     leader_flat = ca.SX.sym("leader_flat", 4, 2)
     leader_heading = ca.SX.sym("leader_heading", 4)
     l_phi = ca.SX.sym("l_phi", 2)
@@ -382,22 +466,26 @@ def _formation_reference():
     theta_j_dddot = leader_heading[3]
     l = l_phi[0]
     phi = l_phi[1]
-    c0 = phi + theta_j
-    c1 = l*ca.cos(c0)
-    c2 = l*ca.sin(c0)
-    c3 = c2*theta_j_dot
-    c4 = c1*theta_j_dot
-    c5 = theta_j_dot**2
-    c6 = 3*theta_j_ddot
-    c7 = theta_j_dot**3
+    alpha = phi + theta_j
+    u_1 = ca.cos(alpha)
+    u_2 = ca.sin(alpha)
+    w_1 = -u_2
+    w_2 = u_1
+    c0 = l*u_1
+    c1 = l*u_2
+    c2 = l*theta_j_dot
+    c3 = l*theta_j_ddot
+    c4 = theta_j_dot**2
+    c5 = 3*theta_j_ddot*theta_j_dot
+    c6 = -l*theta_j_dddot + l*theta_j_dot**3
     return ca.Function(
         "formation_reference",
         [leader_flat, leader_heading, l_phi],
         [ca.vertcat(
-            ca.horzcat(L1 - c1, L2 - c2),
-            ca.horzcat(L1_d1 + c3, L2_d1 - c4),
-            ca.horzcat(L1_d2 + c1*c5 + c2*theta_j_ddot, L2_d2 - c1*theta_j_ddot + c2*c5),
-            ca.horzcat(L1_d3 - c2*c7 + c2*theta_j_dddot + c4*c6, L2_d3 + c1*c7 - c1*theta_j_dddot + c3*c6),
+            ca.horzcat(L1 - c0, L2 - c1),
+            ca.horzcat(L1_d1 - c2*w_1, L2_d1 - c2*w_2),
+            ca.horzcat(L1_d2 + c0*c4 - c3*w_1, L2_d2 + c1*c4 - c3*w_2),
+            ca.horzcat(L1_d3 + c0*c5 + c6*w_1, L2_d3 + c1*c5 + c6*w_2),
         )],
         ["leader_flat", "leader_heading", "l_phi"],
         ["flat"],
@@ -405,7 +493,12 @@ def _formation_reference():
 
 
 def _formation_reference_flat():
-    """Build the CasADi Function ``formation_reference_flat``: Follower reference F_ref..F_ref''' from the leader's flat jet L..L'''' alone."""
+    """Build the CasADi Function ``formation_reference_flat``: Follower reference F_ref..F_ref''' from the leader's flat jet L..L'''' alone.
+
+    Dissertation eqs 60-61 in flat output space. Formula: (G26) in generated/EQUATIONS.md. Same inputs
+    (and units) and named quantities as numpy_model.formation_reference_flat; operations after CSE: 29
+    additions, 61 multiplications, 4 divisions, 3 function calls (cos 1, sin 1, sqrt 1).
+    """
     leader_flat = ca.SX.sym("leader_flat", 5, 2)
     l_phi = ca.SX.sym("l_phi", 2)
     L1 = leader_flat[0, 0]
@@ -420,92 +513,42 @@ def _formation_reference_flat():
     L2_d4 = leader_flat[4, 1]
     l = l_phi[0]
     phi = l_phi[1]
-    c0 = ca.cos(phi)
-    c1 = L1_d1**2
-    c2 = L2_d1**2
-    c3 = c1 + c2
-    c4 = 1/ca.sqrt(c3)
-    c5 = c0*c4
-    c6 = ca.sin(phi)
-    c7 = c4*c6
-    c8 = c3**(-3/2)
-    c9 = c6*c8
-    c10 = L2_d1*c9
-    c11 = L1_d1*c10
-    c12 = c0*c8
-    c13 = -c1*c12 + c11 + c5
-    c14 = L1_d2*l
-    c15 = L2_d1*c12
-    c16 = L1_d1*c15
-    c17 = -c16 + c2*c6*c8 - c7
-    c18 = L2_d2*l
-    c19 = -c1*c9 - c16 + c7
-    c20 = c0*c4 - c11 - c12*c2
-    c21 = L1_d3*l
-    c22 = L2_d3*l
-    c23 = L1_d1*c12
-    c24 = c3**(-5/2)
-    c25 = 3*c24
-    c26 = L1_d1**3
-    c27 = c0*c26
-    c28 = c25*c6
-    c29 = c1*c28
-    c30 = L2_d1*c29
-    c31 = c10 - 3*c23 + c25*c27 - c30
-    c32 = c14*c31
-    c33 = L1_d1*c9
-    c34 = c2*c28
-    c35 = L1_d1*c34
-    c36 = c0*c25
-    c37 = L2_d1*c1*c36 - c15
-    c38 = c33 - c35 + c37
-    c39 = c18*c38
-    c40 = c14*c38
-    c41 = L2_d1**3
-    c42 = L1_d1*c2*c36 - c23
-    c43 = 3*c10 - c28*c41 + c42
-    c44 = c18*c43
-    c45 = c26*c28 - 3*c33 + c37
-    c46 = c14*c45
-    c47 = -c10 + c30 + c42
-    c48 = c18*c47
-    c49 = -3*c15 - c33 + c35 + c36*c41
-    c50 = c18*c49
-    c51 = c14*c47
-    c52 = L1_d4*l
-    c53 = L2_d4*l
-    c54 = 3*c12
-    c55 = L2_d1*c6
-    c56 = 9*L1_d1*c24
-    c57 = c55*c56
-    c58 = 15/c3**(7/2)
-    c59 = L1_d1**4*c58
-    c60 = c26*c55*c58
-    c61 = c2*c58
-    c62 = c1*c6*c61
-    c63 = -9*L1_d1*L2_d1*c0*c24
-    c64 = L2_d1*c27*c58 + c63
-    c65 = -c29 - c34 + c62 - c64 + c9
-    c66 = L1_d1*c41*c58
-    c67 = c6*c66
-    c68 = -3*c0*c1*c24 + c0*c1*c61 - 3*c0*c2*c24 + c12
-    c69 = -c57 + c67 - c68
-    c70 = -c14*c65 - c18*c69
-    c71 = 3*c9
-    c72 = L2_d1**4*c58
-    c73 = c0*c66
-    c74 = -c57
-    c75 = -c60 - c68 - c74
-    c76 = c29 + c34 - c62 - c63 - c73 - c9
-    c77 = -c14*c75 - c18*c76
+    sigma = L1_d1**2 + L2_d1**2
+    c0 = 2*L1_d1
+    c1 = 2*L2_d1
+    sigma_dot = L1_d2*c0 + L2_d2*c1
+    sigma_ddot = 2*L1_d2**2 + L1_d3*c0 + 2*L2_d2**2 + L2_d3*c1
+    kappa = L1_d1*L2_d2 - L1_d2*L2_d1
+    kappa_dot = L1_d1*L2_d3 - L1_d3*L2_d1
+    kappa_ddot = L1_d1*L2_d4 + L1_d2*L2_d3 - L1_d3*L2_d2 - L1_d4*L2_d1
+    c2 = 1/ca.sqrt(sigma)
+    h_1 = L1_d1*c2
+    h_2 = L2_d1*c2
+    theta_j_dot = kappa/sigma
+    c3 = sigma**2
+    theta_j_ddot = (-kappa*sigma_dot + kappa_dot*sigma)/c3
+    theta_j_dddot = (c3*kappa_ddot - kappa*sigma*sigma_ddot + 2*kappa*sigma_dot**2 - 2*kappa_dot*sigma*sigma_dot)/sigma**3
+    c4 = ca.cos(phi)
+    c5 = ca.sin(phi)
+    u_1 = c4*h_1 - c5*h_2
+    u_2 = c4*h_2 + c5*h_1
+    w_1 = -u_2
+    w_2 = u_1
+    c6 = l*u_1
+    c7 = l*u_2
+    c8 = l*theta_j_dot
+    c9 = l*theta_j_ddot
+    c10 = theta_j_dot**2
+    c11 = 3*theta_j_ddot*theta_j_dot
+    c12 = -l*theta_j_dddot + l*theta_j_dot**3
     return ca.Function(
         "formation_reference_flat",
         [leader_flat, l_phi],
         [ca.vertcat(
-            ca.horzcat(L1 - l*(L1_d1*c5 - L2_d1*c7), L2 - l*(L1_d1*c7 + L2_d1*c5)),
-            ca.horzcat(L1_d1 - c13*c14 - c17*c18, L2_d1 - c14*c19 - c18*c20),
-            ca.horzcat(L1_d2*(-c32 - c39 + 1) + L2_d2*(-c40 - c44) - c13*c21 - c17*c22, L1_d2*(-c46 - c48) + L2_d2*(-c50 - c51 + 1) - c19*c21 - c20*c22),
-            ca.horzcat(L1_d2*(L1_d2*(-c14*(18*c0*c1*c24 - c0*c59 - c54 - c57 + c60) - c18*c65) + L2_d2*c70 - c21*c31 - c22*c38) + L1_d3*(-2*c32 - 2*c39 + 1) + L2_d2*(L1_d2*c70 + L2_d2*(-c14*c69 - c18*(L2_d1*c0*c56 - 18*c2*c24*c6 + c6*c72 + c71 - c73)) - c21*c38 - c22*c43) + L2_d3*(-2*c40 - 2*c44) - c13*c52 - c17*c53, L1_d2*(L1_d2*(-c14*(18*c1*c24*c6 - c59*c6 - c64 - c71) - c18*c75) + L2_d2*c77 - c21*c45 - c22*c47) + L1_d3*(-2*c46 - 2*c48) + L2_d2*(L1_d2*c77 + L2_d2*(-c14*c76 - c18*(18*c0*c2*c24 - c0*c72 - c54 - c67 - c74)) - c21*c47 - c22*c49) + L2_d3*(-2*c50 - 2*c51 + 1) - c19*c52 - c20*c53),
+            ca.horzcat(L1 - c6, L2 - c7),
+            ca.horzcat(L1_d1 - c8*w_1, L2_d1 - c8*w_2),
+            ca.horzcat(L1_d2 + c10*c6 - c9*w_1, L2_d2 + c10*c7 - c9*w_2),
+            ca.horzcat(L1_d3 + c11*c6 + c12*w_1, L2_d3 + c11*c7 + c12*w_2),
         )],
         ["leader_flat", "l_phi"],
         ["flat"],
@@ -513,7 +556,13 @@ def _formation_reference_flat():
 
 
 def _formation_measure():
-    """Build the CasADi Function ``formation_measure``: Separation distance and bearing of a follower to its leader."""
+    """Build the CasADi Function ``formation_measure``: Separation distance and bearing of a follower to its leader.
+
+    Dissertation eq 27 (convention that inverts eq 28; see ERRATA). Formula: (G25) in
+    generated/EQUATIONS.md. Same inputs (and units) and named quantities as
+    numpy_model.formation_measure; operations after CSE: 4 additions, 2 multiplications, 0 divisions, 5
+    function calls (atan2 2, cos 1, sin 1, sqrt 1).
+    """
     leader_pose = ca.SX.sym("leader_pose", 3)
     follower_position = ca.SX.sym("follower_position", 2)
     x_j = leader_pose[0]
@@ -521,15 +570,15 @@ def _formation_measure():
     theta_j = leader_pose[2]
     x_i = follower_position[0]
     y_i = follower_position[1]
-    c0 = -x_i + x_j
-    c1 = -y_i + y_j
-    c2 = theta_j - ca.atan2(c1, c0)
+    dx_ji = -x_i + x_j
+    dy_ji = -y_i + y_j
+    beta = -theta_j + ca.atan2(dy_ji, dx_ji)
     return ca.Function(
         "formation_measure",
         [leader_pose, follower_position],
         [ca.vertcat(
-            ca.sqrt(c0**2 + c1**2),
-            ca.atan2(-ca.sin(c2), ca.cos(c2)),
+            ca.sqrt(dx_ji**2 + dy_ji**2),
+            ca.atan2(ca.sin(beta), ca.cos(beta)),
         )],
         ["leader_pose", "follower_position"],
         ["l_phi"],

@@ -27,21 +27,23 @@ __all__ = ["dynamics", "inverse_dynamics", "constraint_force", "wheel_speeds", "
 def dynamics(state, torque, params):
     """Reduced torque model: state derivative.
 
-    Dissertation eqs 20-24 (derived; eqs 23-24 as printed have sign and factor errors).
+    Dissertation eqs 20-24 (derived; eqs 23-24 as printed have sign and factor errors). Formula: (G12) in generated/EQUATIONS.md.
+
+    Operations after CSE: 5 additions, 14 multiplications, 3 divisions, 2 function calls (cos 1, sin 1).
 
     Parameters
     ----------
     state : array_like, shape (..., 5)
-        [x, y, theta, v, omega]
+        [x, y, theta, v, omega] in m, m, rad, m/s, rad/s
     torque : array_like, shape (..., 2)
-        [tau_r, tau_l] wheel torques
+        [tau_r, tau_l] wheel torques in N m
     params : array_like, shape (..., 5)
-        [m, I, b, d, r] (Table 3)
+        [m, I, b, d, r] (Table 3) in kg, kg m^2, m, m, m
 
     Returns
     -------
     state_dot : ndarray, shape (..., 5)
-        d/dt [x, y, theta, v, omega]
+        d/dt [x, y, theta, v, omega] in m/s, m/s, rad/s, m/s^2, rad/s^2
     """
     state = np.asarray(state, dtype=float)
     theta = state[..., 2]
@@ -70,21 +72,23 @@ def dynamics(state, torque, params):
 def inverse_dynamics(state, rates, params):
     """Wheel torques that produce given rates of the quasi-velocities.
 
-    Dissertation eq 19 solved for tau.
+    Dissertation eq 19 solved for tau. Formula: (G13) in generated/EQUATIONS.md.
+
+    Operations after CSE: 5 additions, 13 multiplications, 1 divisions, 0 function calls.
 
     Parameters
     ----------
     state : array_like, shape (..., 5)
-        [x, y, theta, v, omega]
+        [x, y, theta, v, omega] in m, m, rad, m/s, rad/s
     rates : array_like, shape (..., 2)
-        [v_dot, omega_dot]
+        [v_dot, omega_dot] in m/s^2, rad/s^2
     params : array_like, shape (..., 5)
-        [m, I, b, d, r] (Table 3)
+        [m, I, b, d, r] (Table 3) in kg, kg m^2, m, m, m
 
     Returns
     -------
     torque : ndarray, shape (..., 2)
-        [tau_r, tau_l]
+        [tau_r, tau_l] in N m
     """
     state = np.asarray(state, dtype=float)
     v = state[..., 3]
@@ -110,21 +114,23 @@ def inverse_dynamics(state, rates, params):
 def constraint_force(state, torque, params):
     """Lateral constraint force lambda of the no-side-slip constraint.
 
-    Dissertation eq 12 with eq 1 differentiated.
+    Dissertation eq 12 with eq 1 differentiated. Formula: (G6) in generated/EQUATIONS.md.
+
+    Operations after CSE: 3 additions, 10 multiplications, 1 divisions, 0 function calls.
 
     Parameters
     ----------
     state : array_like, shape (..., 5)
-        [x, y, theta, v, omega]
+        [x, y, theta, v, omega] in m, m, rad, m/s, rad/s
     torque : array_like, shape (..., 2)
-        [tau_r, tau_l] wheel torques
+        [tau_r, tau_l] wheel torques in N m
     params : array_like, shape (..., 5)
-        [m, I, b, d, r] (Table 3)
+        [m, I, b, d, r] (Table 3) in kg, kg m^2, m, m, m
 
     Returns
     -------
     lambda : ndarray, shape (..., 1)
-        [lambda] in newtons
+        [lambda] in N
     """
     state = np.asarray(state, dtype=float)
     v = state[..., 3]
@@ -147,19 +153,21 @@ def constraint_force(state, torque, params):
 def wheel_speeds(v_bar, params):
     """Wheel spin rates from forward speed and yaw rate.
 
-    Dissertation eq 11.
+    Dissertation eq 11. Formula: (G14) in generated/EQUATIONS.md.
+
+    Operations after CSE: 2 additions, 3 multiplications, 1 divisions, 0 function calls.
 
     Parameters
     ----------
     v_bar : array_like, shape (..., 2)
-        [v, omega]
+        [v, omega] in m/s, rad/s
     params : array_like, shape (..., 5)
-        [m, I, b, d, r] (Table 3)
+        [m, I, b, d, r] (Table 3) in kg, kg m^2, m, m, m
 
     Returns
     -------
     wheel_rates : ndarray, shape (..., 2)
-        [theta_r_dot, theta_l_dot]
+        [theta_r_dot, theta_l_dot] in rad/s
     """
     v_bar = np.asarray(v_bar, dtype=float)
     v = v_bar[..., 0]
@@ -178,23 +186,28 @@ def wheel_speeds(v_bar, params):
 def flat_to_state(flat, params):
     """Torque-model state and wheel torques from the flat outputs F..F'''.
 
-    Dissertation eq 39 extended to the torque model (eq 19).
+    Dissertation eq 39 extended to the torque model (eq 19). Formula: (G21, G22) in generated/EQUATIONS.md.
 
     Forward branch v = |F'| > 0; singular where F' = 0.
+
+    Operations after CSE: 10 additions, 27 multiplications, 2 divisions, 2 function calls (atan2 1, sqrt 1).
+
+    Named quantities (the formula's "where" list, same names below):
+    v, theta, h_1, h_2, n_1, n_2, v_dot, omega, omega_dot
 
     Parameters
     ----------
     flat : array_like, shape (..., 4, 2)
-        rows F, F', F'', F'''
+        rows F, F', F'', F''' in m, m/s, m/s^2, m/s^3 (row k: k-th time derivative)
     params : array_like, shape (..., 5)
-        [m, I, b, d, r] (Table 3)
+        [m, I, b, d, r] (Table 3) in kg, kg m^2, m, m, m
 
     Returns
     -------
     state : ndarray, shape (..., 5)
-        [x, y, theta, v, omega]
+        [x, y, theta, v, omega] in m, m, rad, m/s, rad/s
     torque : ndarray, shape (..., 2)
-        [tau_r, tau_l]
+        [tau_r, tau_l] in N m
     """
     flat = np.asarray(flat, dtype=float)
     F1 = flat[..., 0, 0]
@@ -211,44 +224,54 @@ def flat_to_state(flat, params):
     b = params[..., 2]
     d = params[..., 3]
     r = params[..., 4]
-    c0 = F1_d1**2 + F2_d1**2
-    c1 = np.sqrt(c0)
-    c2 = F1_d1*F2_d2 - F1_d2*F2_d1
-    c3 = c0**(9/2)*c2*d*m
-    c4 = b*c0**(5/2)*m*(-c0**2*(F1_d1*F1_d2 + F2_d1*F2_d2) + c1*c2**2*d)
-    c5 = 2*c2
-    c6 = c0**3*(I + d**2*m)*(F1_d2*(F1_d1*c5 - F2_d2*c0) + F2_d2*(F1_d2*c0 + F2_d1*c5) - c0*(F1_d1*F2_d3 - F1_d3*F2_d1))
-    c7 = (1/2)*r/(b*c0**5)
+    v = np.sqrt(F1_d1**2 + F2_d1**2)
+    theta = np.arctan2(F2_d1, F1_d1)
+    c0 = 1/v
+    h_1 = F1_d1*c0
+    h_2 = F2_d1*c0
+    n_1 = -h_2
+    n_2 = h_1
+    v_dot = F1_d2*h_1 + F2_d2*h_2
+    omega = c0*(F1_d2*n_1 + F2_d2*n_2)
+    omega_dot = -c0*(F1_d3*h_2 - F2_d3*h_1 + 2*omega*v_dot)
+    c1 = b*m*(d*omega**2 - v_dot)
+    c2 = d*m*omega*v + omega_dot*(I + d**2*m)
+    c3 = (1/2)*r/b
     return _vec([
         F1,
         F2,
-        np.arctan2(F2_d1, F1_d1),
-        c1,
-        c2/c0,
+        theta,
+        v,
+        omega,
     ]), _vec([
-        -c7*(-c3 + c4 + c6),
-        -c7*(c3 + c4 - c6),
+        c3*(-c1 + c2),
+        c3*(-c1 - c2),
     ])
 
 
 def state_to_flat(state, torque, params):
     """Flat outputs F, F', F'' from the torque-model state and torques.
 
-    Dissertation eq 40 (corrected) with eq 23 (derived).
+    Dissertation eq 40 (corrected) with eq 23 (derived). Formula: (G23) in generated/EQUATIONS.md.
+
+    Operations after CSE: 4 additions, 12 multiplications, 1 divisions, 2 function calls (cos 1, sin 1).
+
+    Named quantities (the formula's "where" list, same names below):
+    h_1, h_2, n_1, n_2, v_dot
 
     Parameters
     ----------
     state : array_like, shape (..., 5)
-        [x, y, theta, v, omega]
+        [x, y, theta, v, omega] in m, m, rad, m/s, rad/s
     torque : array_like, shape (..., 2)
-        [tau_r, tau_l] wheel torques
+        [tau_r, tau_l] wheel torques in N m
     params : array_like, shape (..., 5)
-        [m, I, b, d, r] (Table 3)
+        [m, I, b, d, r] (Table 3) in kg, kg m^2, m, m, m
 
     Returns
     -------
     flat : ndarray, shape (..., 3, 2)
-        rows F, F', F''
+        rows F, F', F'' in m, m/s, m/s^2
     """
     state = np.asarray(state, dtype=float)
     x = state[..., 0]
@@ -263,37 +286,37 @@ def state_to_flat(state, torque, params):
     m = params[..., 0]
     d = params[..., 3]
     r = params[..., 4]
-    c0 = np.cos(theta)
-    c1 = c0*v
-    c2 = np.sin(theta)
-    c3 = c2*v
-    c4 = d*omega**2
-    c5 = 1/(m*r)
-    c6 = c0*c5
-    c7 = c2*c5
+    h_1 = np.cos(theta)
+    h_2 = np.sin(theta)
+    n_1 = -h_2
+    n_2 = h_1
+    v_dot = (d*m*omega**2*r + tau_l + tau_r)/(m*r)
+    c0 = omega*v
     return _rows([
         [x, y],
-        [c1, c3],
-        [c0*c4 - c3*omega + c6*tau_l + c6*tau_r, c1*omega + c2*c4 + c7*tau_l + c7*tau_r],
+        [h_1*v, h_2*v],
+        [c0*n_1 + h_1*v_dot, c0*n_2 + h_2*v_dot],
     ])
 
 
 def kin_dynamics(state, inputs):
     """Extended kinematic model with v as a state.
 
-    Dissertation eq 37.
+    Dissertation eq 37. Formula: (G15) in generated/EQUATIONS.md.
+
+    Operations after CSE: 0 additions, 2 multiplications, 0 divisions, 2 function calls (cos 1, sin 1).
 
     Parameters
     ----------
     state : array_like, shape (..., 4)
-        [x, y, theta, v] (eq 37)
+        [x, y, theta, v] (eq 37) in m, m, rad, m/s
     inputs : array_like, shape (..., 2)
-        [u_bar, omega] (eq 37)
+        [u_bar, omega] (eq 37) in m/s^2, rad/s
 
     Returns
     -------
     state_dot : ndarray, shape (..., 4)
-        d/dt [x, y, theta, v]
+        d/dt [x, y, theta, v] in m/s, m/s, rad/s, m/s^2
     """
     state = np.asarray(state, dtype=float)
     theta = state[..., 2]
@@ -312,21 +335,26 @@ def kin_dynamics(state, inputs):
 def kin_flat_to_state(flat):
     """Extended kinematic state and input from F, F', F''.
 
-    Dissertation eq 39.
+    Dissertation eq 39. Formula: (G17, G18) in generated/EQUATIONS.md.
 
     Forward branch v = |F'| > 0; singular where F' = 0.
+
+    Operations after CSE: 3 additions, 9 multiplications, 1 divisions, 2 function calls (atan2 1, sqrt 1).
+
+    Named quantities (the formula's "where" list, same names below):
+    v, theta, h_1, h_2, n_1, n_2
 
     Parameters
     ----------
     flat : array_like, shape (..., 3, 2)
-        rows F, F', F''
+        rows F, F', F'' in m, m/s, m/s^2 (row k: k-th time derivative)
 
     Returns
     -------
     state : ndarray, shape (..., 4)
-        [x, y, theta, v]
+        [x, y, theta, v] in m, m, rad, m/s
     inputs : ndarray, shape (..., 2)
-        [u_bar, omega]
+        [u_bar, omega] in m/s^2, rad/s
     """
     flat = np.asarray(flat, dtype=float)
     F1 = flat[..., 0, 0]
@@ -335,35 +363,45 @@ def kin_flat_to_state(flat):
     F2_d1 = flat[..., 1, 1]
     F1_d2 = flat[..., 2, 0]
     F2_d2 = flat[..., 2, 1]
-    c0 = F1_d1**2 + F2_d1**2
-    c1 = np.sqrt(c0)
+    v = np.sqrt(F1_d1**2 + F2_d1**2)
+    theta = np.arctan2(F2_d1, F1_d1)
+    c0 = 1/v
+    h_1 = F1_d1*c0
+    h_2 = F2_d1*c0
+    n_1 = -h_2
+    n_2 = h_1
     return _vec([
         F1,
         F2,
-        np.arctan2(F2_d1, F1_d1),
-        c1,
+        theta,
+        v,
     ]), _vec([
-        (F1_d1*F1_d2 + F2_d1*F2_d2)/c1,
-        (F1_d1*F2_d2 - F1_d2*F2_d1)/c0,
+        F1_d2*h_1 + F2_d2*h_2,
+        c0*(F1_d2*n_1 + F2_d2*n_2),
     ])
 
 
 def kin_state_to_flat(state, inputs):
     """Flat outputs F, F', F'' from the extended kinematic state and input.
 
-    Dissertation eq 40 (corrected sign in F2'').
+    Dissertation eq 40 (corrected sign in F2''). Formula: (G19) in generated/EQUATIONS.md.
+
+    Operations after CSE: 2 additions, 7 multiplications, 0 divisions, 2 function calls (cos 1, sin 1).
+
+    Named quantities (the formula's "where" list, same names below):
+    h_1, h_2, n_1, n_2
 
     Parameters
     ----------
     state : array_like, shape (..., 4)
-        [x, y, theta, v] (eq 37)
+        [x, y, theta, v] (eq 37) in m, m, rad, m/s
     inputs : array_like, shape (..., 2)
-        [u_bar, omega] (eq 37)
+        [u_bar, omega] (eq 37) in m/s^2, rad/s
 
     Returns
     -------
     flat : ndarray, shape (..., 3, 2)
-        rows F, F', F''
+        rows F, F', F'' in m, m/s, m/s^2
     """
     state = np.asarray(state, dtype=float)
     x = state[..., 0]
@@ -373,35 +411,41 @@ def kin_state_to_flat(state, inputs):
     inputs = np.asarray(inputs, dtype=float)
     u_bar = inputs[..., 0]
     omega = inputs[..., 1]
-    c0 = np.cos(theta)
-    c1 = c0*v
-    c2 = np.sin(theta)
-    c3 = c2*v
+    h_1 = np.cos(theta)
+    h_2 = np.sin(theta)
+    n_1 = -h_2
+    n_2 = h_1
+    c0 = omega*v
     return _rows([
         [x, y],
-        [c1, c3],
-        [c0*u_bar - c3*omega, c1*omega + c2*u_bar],
+        [h_1*v, h_2*v],
+        [c0*n_1 + h_1*u_bar, c0*n_2 + h_2*u_bar],
     ])
 
 
 def kin_decouple(state, delta, epsilon):
     """Inputs [u_bar, omega] that realise F'' = delta (regularised at v = 0).
 
-    Dissertation eq 38 inverted, for eqs 51-52 and 63-64.
+    Dissertation eq 38 inverted, for eqs 51-52 and 63-64. Formula: (G20) in generated/EQUATIONS.md.
+
+    Operations after CSE: 3 additions, 7 multiplications, 1 divisions, 2 function calls (cos 1, sin 1).
+
+    Named quantities (the formula's "where" list, same names below):
+    h_1, h_2, n_1, n_2, nu_eps
 
     Parameters
     ----------
     state : array_like, shape (..., 4)
-        [x, y, theta, v] (eq 37)
+        [x, y, theta, v] (eq 37) in m, m, rad, m/s
     delta : array_like, shape (..., 2)
-        [delta_1, delta_2] = desired F''
+        [delta_1, delta_2] = desired F'' in m/s^2
     epsilon : array_like, shape (..., 1)
-        [epsilon] regularisation speed, m/s
+        [epsilon] regularisation speed in m/s
 
     Returns
     -------
     inputs : ndarray, shape (..., 2)
-        [u_bar, omega]
+        [u_bar, omega] in m/s^2, rad/s
     """
     state = np.asarray(state, dtype=float)
     theta = state[..., 2]
@@ -411,34 +455,42 @@ def kin_decouple(state, delta, epsilon):
     delta_2 = delta[..., 1]
     epsilon = np.asarray(epsilon, dtype=float)
     epsilon = epsilon[..., 0]
-    c0 = np.cos(theta)
-    c1 = np.sin(theta)
+    h_1 = np.cos(theta)
+    h_2 = np.sin(theta)
+    n_1 = -h_2
+    n_2 = h_1
+    nu_eps = v/(epsilon**2 + v**2)
     return _vec([
-        c0*delta_1 + c1*delta_2,
-        v*(c0*delta_2 - c1*delta_1)/(epsilon**2 + v**2),
+        delta_1*h_1 + delta_2*h_2,
+        nu_eps*(delta_1*n_1 + delta_2*n_2),
     ])
 
 
 def kin_decouple_rate(state, delta, delta_dot, epsilon):
     """Time derivative of kin_decouple's output along the closed loop.
 
-    Dissertation d/dt of eq 38 inverted.
+    Dissertation d/dt of eq 38 inverted. Formula: (G27) in generated/EQUATIONS.md.
+
+    Operations after CSE: 12 additions, 20 multiplications, 2 divisions, 2 function calls (cos 1, sin 1).
+
+    Named quantities (the formula's "where" list, same names below):
+    h_1, h_2, n_1, n_2, nu_eps, u_bar, omega, nu_eps_dot
 
     Parameters
     ----------
     state : array_like, shape (..., 4)
-        [x, y, theta, v] (eq 37)
+        [x, y, theta, v] (eq 37) in m, m, rad, m/s
     delta : array_like, shape (..., 2)
-        [delta_1, delta_2]
+        [delta_1, delta_2] in m/s^2
     delta_dot : array_like, shape (..., 2)
-        [delta_1_dot, delta_2_dot]
+        [delta_1_dot, delta_2_dot] in m/s^3
     epsilon : array_like, shape (..., 1)
-        [epsilon] regularisation speed, m/s
+        [epsilon] regularisation speed in m/s
 
     Returns
     -------
     input_rates : ndarray, shape (..., 2)
-        [u_bar_dot, omega_dot]
+        [u_bar_dot, omega_dot] in m/s^3, rad/s^2
     """
     state = np.asarray(state, dtype=float)
     theta = state[..., 2]
@@ -451,46 +503,53 @@ def kin_decouple_rate(state, delta, delta_dot, epsilon):
     delta_2_dot = delta_dot[..., 1]
     epsilon = np.asarray(epsilon, dtype=float)
     epsilon = epsilon[..., 0]
-    c0 = epsilon**2
-    c1 = v**2
-    c2 = c0 + c1
-    c3 = np.sin(theta)
-    c4 = np.cos(theta)
-    c5 = v**3
-    c6 = c3*delta_1_dot
-    c7 = delta_2**2
-    c8 = 2*theta
-    c9 = np.sin(c8)
-    c10 = np.cos(c8)
-    c11 = delta_1**2
+    h_1 = np.cos(theta)
+    h_2 = np.sin(theta)
+    n_1 = -h_2
+    n_2 = h_1
+    c0 = epsilon**2 + v**2
+    nu_eps = v/c0
+    c1 = delta_1*h_1
+    c2 = delta_2*h_2
+    u_bar = c1 + c2
+    c3 = delta_1*n_1
+    c4 = delta_2*n_2
+    c5 = c3 + c4
+    omega = c5*nu_eps
+    nu_eps_dot = -u_bar*(-epsilon + v)*(epsilon + v)/c0**2
     return _vec([
-        (c2*(c3*delta_2_dot + c4*delta_1_dot) + v*(c3*delta_1 - c4*delta_2)**2)/c2,
-        (c0*c10*delta_1*delta_2 - 1/2*c0*c11*c9 + c0*c4*delta_2_dot*v - c0*c6*v + (1/2)*c0*c7*c9 - 2*c1*c10*delta_1*delta_2 + c1*c11*c9 - c1*c7*c9 + c4*c5*delta_2_dot - c5*c6)/c2**2,
+        c3*omega + c4*omega + delta_1_dot*h_1 + delta_2_dot*h_2,
+        c5*nu_eps_dot + nu_eps*(-c1*omega - c2*omega + delta_1_dot*n_1 + delta_2_dot*n_2),
     ])
 
 
 def torque_decouple(state, a, mu, epsilon):
     """Rates [a_dot, omega_dot] realising F''' = mu on the torque model extended with a = v_dot.
 
-    Dissertation beyond the dissertation: third-order linearisation of eqs 22-24.
+    Dissertation beyond the dissertation: third-order linearisation of eqs 22-24. Formula: (G28) in generated/EQUATIONS.md.
 
     Torques then follow from inverse_dynamics(state, [a, omega_dot]).
+
+    Operations after CSE: 5 additions, 11 multiplications, 1 divisions, 2 function calls (cos 1, sin 1).
+
+    Named quantities (the formula's "where" list, same names below):
+    h_1, h_2, n_1, n_2, nu_eps
 
     Parameters
     ----------
     state : array_like, shape (..., 5)
-        [x, y, theta, v, omega]
+        [x, y, theta, v, omega] in m, m, rad, m/s, rad/s
     a : array_like, shape (..., 1)
-        [a] = v_dot, the extension state
+        [a] = v_dot, the extension state, in m/s^2
     mu : array_like, shape (..., 2)
-        [mu_1, mu_2] = desired F'''
+        [mu_1, mu_2] = desired F''' in m/s^3
     epsilon : array_like, shape (..., 1)
-        [epsilon] regularisation speed, m/s
+        [epsilon] regularisation speed in m/s
 
     Returns
     -------
     rates : ndarray, shape (..., 2)
-        [a_dot, omega_dot]
+        [a_dot, omega_dot] in m/s^3, rad/s^2
     """
     state = np.asarray(state, dtype=float)
     theta = state[..., 2]
@@ -503,34 +562,42 @@ def torque_decouple(state, a, mu, epsilon):
     mu_2 = mu[..., 1]
     epsilon = np.asarray(epsilon, dtype=float)
     epsilon = epsilon[..., 0]
-    c0 = np.cos(theta)
-    c1 = np.sin(theta)
+    h_1 = np.cos(theta)
+    h_2 = np.sin(theta)
+    n_1 = -h_2
+    n_2 = h_1
+    nu_eps = v/(epsilon**2 + v**2)
     return _vec([
-        c0*mu_1 + c1*mu_2 + omega**2*v,
-        v*(-2*a*omega + c0*mu_2 - c1*mu_1)/(epsilon**2 + v**2),
+        h_1*mu_1 + h_2*mu_2 + omega**2*v,
+        nu_eps*(-2*a*omega + mu_1*n_1 + mu_2*n_2),
     ])
 
 
 def formation_reference(leader_flat, leader_heading, l_phi):
     """Follower reference F_ref..F_ref''' from the leader's flat jet and heading jet.
 
-    Dissertation eqs 28-30 with the leader heading theta_j (see ERRATA).
+    Dissertation eqs 28-30 with the leader heading theta_j (see ERRATA). Formula: (G24) in generated/EQUATIONS.md.
 
     Row k depends on inputs of order <= k only; never divides by the leader's speed.
+
+    Operations after CSE: 14 additions, 21 multiplications, 0 divisions, 2 function calls (cos 1, sin 1).
+
+    Named quantities (the formula's "where" list, same names below):
+    alpha, u_1, u_2, w_1, w_2
 
     Parameters
     ----------
     leader_flat : array_like, shape (..., 4, 2)
-        leader rows F..F'''
+        leader rows F..F''' in m, m/s, m/s^2, m/s^3 (row k: k-th time derivative)
     leader_heading : array_like, shape (..., 4)
-        [theta_j, theta_j_dot, theta_j_ddot, theta_j_dddot]
+        [theta_j, theta_j_dot, theta_j_ddot, theta_j_dddot] in rad, rad/s, rad/s^2, rad/s^3
     l_phi : array_like, shape (..., 2)
-        [l, phi] separation and bearing
+        [l, phi] separation and bearing in m, rad
 
     Returns
     -------
     flat : ndarray, shape (..., 4, 2)
-        follower reference rows F..F'''
+        follower reference rows F..F''' in m, m/s, m/s^2, m/s^3
     """
     leader_flat = np.asarray(leader_flat, dtype=float)
     L1 = leader_flat[..., 0, 0]
@@ -549,40 +616,50 @@ def formation_reference(leader_flat, leader_heading, l_phi):
     l_phi = np.asarray(l_phi, dtype=float)
     l = l_phi[..., 0]
     phi = l_phi[..., 1]
-    c0 = phi + theta_j
-    c1 = l*np.cos(c0)
-    c2 = l*np.sin(c0)
-    c3 = c2*theta_j_dot
-    c4 = c1*theta_j_dot
-    c5 = theta_j_dot**2
-    c6 = 3*theta_j_ddot
-    c7 = theta_j_dot**3
+    alpha = phi + theta_j
+    u_1 = np.cos(alpha)
+    u_2 = np.sin(alpha)
+    w_1 = -u_2
+    w_2 = u_1
+    c0 = l*u_1
+    c1 = l*u_2
+    c2 = l*theta_j_dot
+    c3 = l*theta_j_ddot
+    c4 = theta_j_dot**2
+    c5 = 3*theta_j_ddot*theta_j_dot
+    c6 = -l*theta_j_dddot + l*theta_j_dot**3
     return _rows([
-        [L1 - c1, L2 - c2],
-        [L1_d1 + c3, L2_d1 - c4],
-        [L1_d2 + c1*c5 + c2*theta_j_ddot, L2_d2 - c1*theta_j_ddot + c2*c5],
-        [L1_d3 - c2*c7 + c2*theta_j_dddot + c4*c6, L2_d3 + c1*c7 - c1*theta_j_dddot + c3*c6],
+        [L1 - c0, L2 - c1],
+        [L1_d1 - c2*w_1, L2_d1 - c2*w_2],
+        [L1_d2 + c0*c4 - c3*w_1, L2_d2 + c1*c4 - c3*w_2],
+        [L1_d3 + c0*c5 + c6*w_1, L2_d3 + c1*c5 + c6*w_2],
     ])
 
 
 def formation_reference_flat(leader_flat, l_phi):
     """Follower reference F_ref..F_ref''' from the leader's flat jet L..L'''' alone.
 
-    Dissertation eqs 60-61 in flat output space.
+    Dissertation eqs 60-61 in flat output space. Formula: (G26) in generated/EQUATIONS.md.
 
     Row k depends on leader rows 0..k+1 only; singular where the leader is at rest.
+
+    Operations after CSE: 29 additions, 61 multiplications, 4 divisions, 3 function calls (cos 1, sin 1, sqrt 1).
+
+    Named quantities (the formula's "where" list, same names below):
+    sigma, sigma_dot, sigma_ddot, kappa, kappa_dot, kappa_ddot, h_1, h_2, theta_j_dot, theta_j_ddot,
+    theta_j_dddot, u_1, u_2, w_1, w_2
 
     Parameters
     ----------
     leader_flat : array_like, shape (..., 5, 2)
-        leader rows F..F''''
+        leader rows F..F'''' in m, m/s, m/s^2, m/s^3, m/s^4 (row k: k-th time derivative)
     l_phi : array_like, shape (..., 2)
-        [l, phi] separation and bearing
+        [l, phi] separation and bearing in m, rad
 
     Returns
     -------
     flat : ndarray, shape (..., 4, 2)
-        follower reference rows F..F'''
+        follower reference rows F..F''' in m, m/s, m/s^2, m/s^3
     """
     leader_flat = np.asarray(leader_flat, dtype=float)
     L1 = leader_flat[..., 0, 0]
@@ -598,108 +675,63 @@ def formation_reference_flat(leader_flat, l_phi):
     l_phi = np.asarray(l_phi, dtype=float)
     l = l_phi[..., 0]
     phi = l_phi[..., 1]
-    c0 = np.cos(phi)
-    c1 = L1_d1**2
-    c2 = L2_d1**2
-    c3 = c1 + c2
-    c4 = 1/np.sqrt(c3)
-    c5 = c0*c4
-    c6 = np.sin(phi)
-    c7 = c4*c6
-    c8 = c3**(-3/2)
-    c9 = c6*c8
-    c10 = L2_d1*c9
-    c11 = L1_d1*c10
-    c12 = c0*c8
-    c13 = -c1*c12 + c11 + c5
-    c14 = L1_d2*l
-    c15 = L2_d1*c12
-    c16 = L1_d1*c15
-    c17 = -c16 + c2*c6*c8 - c7
-    c18 = L2_d2*l
-    c19 = -c1*c9 - c16 + c7
-    c20 = c0*c4 - c11 - c12*c2
-    c21 = L1_d3*l
-    c22 = L2_d3*l
-    c23 = L1_d1*c12
-    c24 = c3**(-5/2)
-    c25 = 3*c24
-    c26 = L1_d1**3
-    c27 = c0*c26
-    c28 = c25*c6
-    c29 = c1*c28
-    c30 = L2_d1*c29
-    c31 = c10 - 3*c23 + c25*c27 - c30
-    c32 = c14*c31
-    c33 = L1_d1*c9
-    c34 = c2*c28
-    c35 = L1_d1*c34
-    c36 = c0*c25
-    c37 = L2_d1*c1*c36 - c15
-    c38 = c33 - c35 + c37
-    c39 = c18*c38
-    c40 = c14*c38
-    c41 = L2_d1**3
-    c42 = L1_d1*c2*c36 - c23
-    c43 = 3*c10 - c28*c41 + c42
-    c44 = c18*c43
-    c45 = c26*c28 - 3*c33 + c37
-    c46 = c14*c45
-    c47 = -c10 + c30 + c42
-    c48 = c18*c47
-    c49 = -3*c15 - c33 + c35 + c36*c41
-    c50 = c18*c49
-    c51 = c14*c47
-    c52 = L1_d4*l
-    c53 = L2_d4*l
-    c54 = 3*c12
-    c55 = L2_d1*c6
-    c56 = 9*L1_d1*c24
-    c57 = c55*c56
-    c58 = 15/c3**(7/2)
-    c59 = L1_d1**4*c58
-    c60 = c26*c55*c58
-    c61 = c2*c58
-    c62 = c1*c6*c61
-    c63 = -9*L1_d1*L2_d1*c0*c24
-    c64 = L2_d1*c27*c58 + c63
-    c65 = -c29 - c34 + c62 - c64 + c9
-    c66 = L1_d1*c41*c58
-    c67 = c6*c66
-    c68 = -3*c0*c1*c24 + c0*c1*c61 - 3*c0*c2*c24 + c12
-    c69 = -c57 + c67 - c68
-    c70 = -c14*c65 - c18*c69
-    c71 = 3*c9
-    c72 = L2_d1**4*c58
-    c73 = c0*c66
-    c74 = -c57
-    c75 = -c60 - c68 - c74
-    c76 = c29 + c34 - c62 - c63 - c73 - c9
-    c77 = -c14*c75 - c18*c76
+    sigma = L1_d1**2 + L2_d1**2
+    c0 = 2*L1_d1
+    c1 = 2*L2_d1
+    sigma_dot = L1_d2*c0 + L2_d2*c1
+    sigma_ddot = 2*L1_d2**2 + L1_d3*c0 + 2*L2_d2**2 + L2_d3*c1
+    kappa = L1_d1*L2_d2 - L1_d2*L2_d1
+    kappa_dot = L1_d1*L2_d3 - L1_d3*L2_d1
+    kappa_ddot = L1_d1*L2_d4 + L1_d2*L2_d3 - L1_d3*L2_d2 - L1_d4*L2_d1
+    c2 = 1/np.sqrt(sigma)
+    h_1 = L1_d1*c2
+    h_2 = L2_d1*c2
+    theta_j_dot = kappa/sigma
+    c3 = sigma**2
+    theta_j_ddot = (-kappa*sigma_dot + kappa_dot*sigma)/c3
+    theta_j_dddot = (c3*kappa_ddot - kappa*sigma*sigma_ddot + 2*kappa*sigma_dot**2 - 2*kappa_dot*sigma*sigma_dot)/sigma**3
+    c4 = np.cos(phi)
+    c5 = np.sin(phi)
+    u_1 = c4*h_1 - c5*h_2
+    u_2 = c4*h_2 + c5*h_1
+    w_1 = -u_2
+    w_2 = u_1
+    c6 = l*u_1
+    c7 = l*u_2
+    c8 = l*theta_j_dot
+    c9 = l*theta_j_ddot
+    c10 = theta_j_dot**2
+    c11 = 3*theta_j_ddot*theta_j_dot
+    c12 = -l*theta_j_dddot + l*theta_j_dot**3
     return _rows([
-        [L1 - l*(L1_d1*c5 - L2_d1*c7), L2 - l*(L1_d1*c7 + L2_d1*c5)],
-        [L1_d1 - c13*c14 - c17*c18, L2_d1 - c14*c19 - c18*c20],
-        [L1_d2*(-c32 - c39 + 1) + L2_d2*(-c40 - c44) - c13*c21 - c17*c22, L1_d2*(-c46 - c48) + L2_d2*(-c50 - c51 + 1) - c19*c21 - c20*c22],
-        [L1_d2*(L1_d2*(-c14*(18*c0*c1*c24 - c0*c59 - c54 - c57 + c60) - c18*c65) + L2_d2*c70 - c21*c31 - c22*c38) + L1_d3*(-2*c32 - 2*c39 + 1) + L2_d2*(L1_d2*c70 + L2_d2*(-c14*c69 - c18*(L2_d1*c0*c56 - 18*c2*c24*c6 + c6*c72 + c71 - c73)) - c21*c38 - c22*c43) + L2_d3*(-2*c40 - 2*c44) - c13*c52 - c17*c53, L1_d2*(L1_d2*(-c14*(18*c1*c24*c6 - c59*c6 - c64 - c71) - c18*c75) + L2_d2*c77 - c21*c45 - c22*c47) + L1_d3*(-2*c46 - 2*c48) + L2_d2*(L1_d2*c77 + L2_d2*(-c14*c76 - c18*(18*c0*c2*c24 - c0*c72 - c54 - c67 - c74)) - c21*c47 - c22*c49) + L2_d3*(-2*c50 - 2*c51 + 1) - c19*c52 - c20*c53],
+        [L1 - c6, L2 - c7],
+        [L1_d1 - c8*w_1, L2_d1 - c8*w_2],
+        [L1_d2 + c10*c6 - c9*w_1, L2_d2 + c10*c7 - c9*w_2],
+        [L1_d3 + c11*c6 + c12*w_1, L2_d3 + c11*c7 + c12*w_2],
     ])
 
 
 def formation_measure(leader_pose, follower_position):
     """Separation distance and bearing of a follower to its leader.
 
-    Dissertation eq 27 (convention that inverts eq 28; see ERRATA).
+    Dissertation eq 27 (convention that inverts eq 28; see ERRATA). Formula: (G25) in generated/EQUATIONS.md.
+
+    Operations after CSE: 4 additions, 2 multiplications, 0 divisions, 5 function calls (atan2 2, cos 1, sin 1, sqrt 1).
+
+    Named quantities (the formula's "where" list, same names below):
+    dx_ji, dy_ji, beta
 
     Parameters
     ----------
     leader_pose : array_like, shape (..., 3)
-        [x_j, y_j, theta_j]
+        [x_j, y_j, theta_j] in m, m, rad
     follower_position : array_like, shape (..., 2)
-        [x_i, y_i]
+        [x_i, y_i] in m
 
     Returns
     -------
     l_phi : ndarray, shape (..., 2)
-        [l, phi], phi in (-pi, pi]
+        [l, phi] in m, rad; phi in (-pi, pi]
     """
     leader_pose = np.asarray(leader_pose, dtype=float)
     x_j = leader_pose[..., 0]
@@ -708,10 +740,10 @@ def formation_measure(leader_pose, follower_position):
     follower_position = np.asarray(follower_position, dtype=float)
     x_i = follower_position[..., 0]
     y_i = follower_position[..., 1]
-    c0 = -x_i + x_j
-    c1 = -y_i + y_j
-    c2 = theta_j - np.arctan2(c1, c0)
+    dx_ji = -x_i + x_j
+    dy_ji = -y_i + y_j
+    beta = -theta_j + np.arctan2(dy_ji, dx_ji)
     return _vec([
-        np.sqrt(c0**2 + c1**2),
-        np.arctan2(-np.sin(c2), np.cos(c2)),
+        np.sqrt(dx_ji**2 + dy_ji**2),
+        np.arctan2(np.sin(beta), np.cos(beta)),
     ])

@@ -21,16 +21,18 @@ __all__ = ["eq23_dynamics", "eq24_dynamics"]
 def eq23_dynamics(state, torque, params):
     """State derivative of eq 23 as printed.
 
-    Dissertation eq 23 (as printed: wrong torque signs).
+    Dissertation eq 23 (as printed: wrong torque signs). Formula: none displayed in generated/EQUATIONS.md.
+
+    Operations after CSE: 5 additions, 12 multiplications, 3 divisions, 2 function calls (cos 1, sin 1).
 
     Parameters
     ----------
     state : array_like, shape (..., 5)
-        [x, y, theta, v, omega]
+        [x, y, theta, v, omega] in m, m, rad, m/s, rad/s
     torque : array_like, shape (..., 2)
-        [tau_r, tau_l] wheel torques
+        [tau_r, tau_l] wheel torques in N m
     params : array_like, shape (..., 5)
-        [m, I, b, d, r] (Table 3)
+        [m, I, b, d, r] (Table 3) in kg, kg m^2, m, m, m
 
     Returns
     -------
@@ -63,16 +65,18 @@ def eq23_dynamics(state, torque, params):
 def eq24_dynamics(state, torque, params):
     """State derivative of eq 24 as printed.
 
-    Dissertation eq 24 (as printed: wrong torque signs, yaw inertia factor dropped).
+    Dissertation eq 24 (as printed: wrong torque signs, yaw inertia factor dropped). Formula: none displayed in generated/EQUATIONS.md.
+
+    Operations after CSE: 5 additions, 15 multiplications, 3 divisions, 2 function calls (cos 1, sin 1).
 
     Parameters
     ----------
     state : array_like, shape (..., 5)
-        [x, y, theta, v, omega]
+        [x, y, theta, v, omega] in m, m, rad, m/s, rad/s
     torque : array_like, shape (..., 2)
-        [tau_r, tau_l] wheel torques
+        [tau_r, tau_l] wheel torques in N m
     params : array_like, shape (..., 5)
-        [m, I, b, d, r] (Table 3)
+        [m, I, b, d, r] (Table 3) in kg, kg m^2, m, m, m
 
     Returns
     -------

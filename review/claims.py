@@ -13,19 +13,21 @@ import numpy as np
 
 from derive.errata.numbers import snum, tolerance, vec
 from derive.errata.record import DIFFERS, MATCHES, NOT_REPRODUCED, REPRODUCED, UNTESTABLE, ClaimResult, Verdict
+from flatsim import thesis
+from review.convention import EQ49, follower_errors, metric_convention, settling_rule
 from review.open_loop import open_loop
 from review.runs import thesis_run
 from review.table6 import printed_rows
 
-#: section 5.2.2.1's PID ranges of follower 2 (follower 1's are Table 6's), as printed
-FOLLOWER2_PID_RANGES = (("-0.035", "0.028"), ("-0.06", "0.05"))
-#: Figure 13's open-loop end point, as printed (section 4.4)
-FIG13_END = (0.78, 1.25)
+
+def _printed(ranges: dict[str, tuple[float, float]]) -> tuple[tuple[str, str], tuple[str, str]]:
+    """Printed ranges as the text's strings (their last digit sets the tolerance)."""
+    return tuple(tuple(f"{x:g}" for x in ranges[err]) for err in ("distance_error", "bearing_error"))
 
 
 def claim_open_loop_fig13(_: dict[str, Verdict]) -> tuple[str, str]:
     """Figure 13's open-loop end point (0.78, 1.25) against open-loop runs of this toolkit."""
-    target = np.array(FIG13_END)
+    target = np.array(thesis.FIG13_END)
     runs = {"derived model from the plan's heading": open_loop("derived", "thesis")[-1, :2],
             "derived model from theta(0) = 0": open_loop("derived", "thesis", theta0=0.0)[-1, :2],
             "eq 23 as printed": open_loop("eq 23", "thesis")[-1, :2],
@@ -39,13 +41,13 @@ def claim_open_loop_fig13(_: dict[str, Verdict]) -> tuple[str, str]:
 def claim_pid_ranges(_: dict[str, Verdict]) -> tuple[str, str]:
     """Section 5.2.2.1's PID error ranges against eq 68 as printed in the thesis scenario."""
     sim = thesis_run()
-    printed = {"follower1": printed_rows()["pid"], "follower2": FOLLOWER2_PID_RANGES}
-    texts, ok = [], True
+    printed = {"follower1": printed_rows()["pid"], "follower2": _printed(thesis.FOLLOWER2_PID_RANGES)}
+    texts, ok, sign = [], True, 1
     for rob, (dist, bear) in printed.items():
         for ctrl in ("pid_as_printed", "pid"):
-            fol = sim["metrics"]["controllers"][ctrl][rob]
-            got_d = (-fol["distance_error"]["max"], -fol["distance_error"]["min"])
-            got_b = (-fol["bearing_error"]["max"], -fol["bearing_error"]["min"])
+            errs, sign = follower_errors(sim, ctrl, rob)
+            got_d = (errs["distance_error"]["min"], errs["distance_error"]["max"])
+            got_b = (errs["bearing_error"]["min"], errs["bearing_error"]["max"])
             if ctrl == "pid_as_printed":
                 for pr_range, got in ((dist, got_d), (bear, got_b)):
                     tol = tolerance(pr_range)
@@ -54,24 +56,23 @@ def claim_pid_ranges(_: dict[str, Verdict]) -> tuple[str, str]:
                          f"{dist[1]}), bearing {snum(got_b[0])} to {snum(got_b[1])} rad (printed {bear[0]} to "
                          f"{bear[1]})")
     return (REPRODUCED if ok else NOT_REPRODUCED,
-            "Eq 49 sign (reference minus measured): " + "; ".join(texts) + ".")
+            f"In {EQ49}; {metric_convention(sign)}: " + "; ".join(texts) + ".")
 
 
 def claim_converges(_: dict[str, Verdict]) -> tuple[str, str]:
     """Section 5.2.2.2: the flatness controller's distance and bearing errors converge to zero."""
     sim = thesis_run()
-    texts, ok = [], True
+    texts, ok, sign = [], True, 1
     for rob in ("follower1", "follower2"):
-        fol = sim["metrics"]["controllers"]["flatness"][rob]
-        for err in ("distance_error", "bearing_error"):
-            e = fol[err]
+        errs, sign = follower_errors(sim, "flatness", rob)
+        for err, e in errs.items():
             ok &= abs(e["final"]) < 1e-4
             st = e["settling_time"]
-            settle = (f"within 2 % of the initial error after {snum(st)} s" if st is not None
-                      else "not within 2 % of the initial error by t = 15 s")
+            settle = f"settled after {snum(st)} s" if st is not None else "not settled by t = 15 s"
             texts.append(f"{rob} {err.split('_')[0]}: initial {snum(e['initial'])}, final {snum(e['final'])}, {settle}")
     return (REPRODUCED if ok else NOT_REPRODUCED,
-            "Flatness controller, errors as measured minus reference: " + "; ".join(texts) + ".")
+            f"Flatness controller, errors in {EQ49} ({metric_convention(sign)}); settling as flatsim.metrics "
+            f"defines it ({settling_rule()}): " + "; ".join(texts) + ".")
 
 
 def claim_table6(verdicts: dict[str, Verdict]) -> tuple[str, str]:
@@ -117,4 +118,4 @@ def complete(claim: ClaimResult, verdicts: dict[str, Verdict]) -> ClaimResult:
     return replace(claim, status=status, measured=measured)
 
 
-__all__ = ["FIG13_END", "FOLLOWER2_PID_RANGES", "MEASURED", "complete"]
+__all__ = ["MEASURED", "complete"]

@@ -12,6 +12,7 @@ import numpy as np
 
 from derive.errata.numbers import num, snum, vec
 from flatsim import thesis
+from review.convention import EQ49, follower_errors
 from review.open_loop import open_loop, plan_states
 from review.runs import thesis_run
 
@@ -54,10 +55,10 @@ def consequence_eq_68() -> str:
     sim = thesis_run()
     out = []
     for ctrl in ("pid_as_printed", "pid"):
-        de = sim["metrics"]["controllers"][ctrl]["follower1"]["distance_error"]
+        de = follower_errors(sim, ctrl, "follower1")[0]["distance_error"]
         out.append(f"{ctrl}: follower 1 distance error {snum(de['min'])} to {snum(de['max'])} m "
                    f"(rms {snum(de['rms'])}, final {snum(de['final'])})")
-    return "Thesis scenario (flatsim.simulate): " + "; ".join(out) + "."
+    return f"Thesis scenario (flatsim.simulate), errors in {EQ49}: " + "; ".join(out) + "."
 
 
 def consequence_table_4() -> str:

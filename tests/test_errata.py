@@ -352,3 +352,40 @@ def test_normalise_is_the_only_notation_map():
     assert rules == ("atan2(a/b)",) and parts["state"][2] == sp.atan2(printed.F[1][1], printed.F[1][0])
     parts, rules = printed.normalise(printed.eq_13())  # theta_dot is a configuration rate here: kept
     assert printed.theta_dot in parts["V"].free_symbols and "theta_dot = omega" not in rules
+
+
+# -------------------------------------------------------------- issue 12 (6) and issue 17 (numbers)
+def test_table5_gaps_are_euclidean_distances():
+    """Follower 1's printed start and goal against eq 28 with the leader's Table 4 pose (heading 0), by hand."""
+    l_, phi_ = 0.52, 0.2276
+    start_ref = np.array([-l_ * math.cos(phi_), -l_ * math.sin(phi_)])  # leader at the origin, heading 0
+    goal_ref = np.array([1.5 - l_ * math.cos(phi_), 0.5 - l_ * math.sin(phi_)])
+    gaps = [np.linalg.norm(np.array([-0.49, -0.11]) - start_ref), np.linalg.norm(np.array([1.0, 0.33]) - goal_ref)]
+    text = next(e["detail"] for e in ERRATA if e["ref"] == "table 5")
+    for gap in gaps:
+        assert f"off by {gap:.4g} m (Euclidean)" in text
+    assert gaps[0] == pytest.approx(0.01814, abs=5e-6) and gaps[1] == pytest.approx(0.05308, abs=5e-6)
+
+
+def test_spin_sentence_is_ambiguous_not_wrong():
+    """Eq 11: equal wheel rates drive straight; the text's 'same direction' may mean motor sense (mirror mounts)."""
+    same = RobotParams().r * np.array([1.0 + 1.0, 1.0 - 1.0]) / np.array([2.0, 2 * RobotParams().b])
+    assert same[0] > 0 and same[1] == 0  # eq 11 inverted: v = r (w_r + w_l) / 2, omega = r (w_r - w_l) / (2 b)
+    claim = next(c for c in RECORD["claims"] if c["key"] == "spin")
+    assert claim["status"] == "ambiguous" and "ambiguous, not wrong" in claim["measured"]
+
+
+def test_eq28_is_called_a_convention_inconsistent_with_eq27():
+    conseq = {e["ref"]: e["consequence"] for e in ERRATA}
+    assert "inconsistent with eq 27" in conseq["eq 28"] and "convention" in conseq["eq 28"]
+    assert "inconsistent with eq 27 rather than wrong" in conseq["eqs 60-61"]
+
+
+def test_numbers_keep_significant_digits():
+    from derive.errata.numbers import num, vec
+
+    assert num(3.2e-7) == "3.2e-07" and num(2.068e-12) == "2.068e-12"  # never rounded to 0 by decimals
+    assert num(4e-16) == "below 1e-12" and num(0.0) == "0" and num(-1.23456) == "-1.235"
+    assert vec([1.5, 4e-16]) == "(1.5, 0)"  # a round-off coordinate
+    text = (ROOT / "generated" / "ERRATA.md").read_text()
+    assert "max deviation 0 m" not in text

@@ -143,3 +143,50 @@ def test_table4_heading_zero_start_misses_the_goal():
     assert end[1] == pytest.approx(0.0, abs=1e-9)  # heading stays 0: it drives along x
     assert end[0] == pytest.approx(math.hypot(1.5, 0.5), rel=1e-6)  # the plan's path length
     assert VERDICT["table 4"] == "differs"
+
+
+# ------------------------------------------------------------------ eq 49 sign (issue 12, item 4)
+def _fake_sim(initial: float) -> dict:
+    leader = np.array([[0.0, 0.0, 0.0, 0.0, 0.0]])
+    follower = np.array([[-0.49, -0.11, 0.0, 0.0, 0.0]])
+    summary = {"min": initial, "max": 0.5, "initial": initial, "final": 0.25, "rms": 0.3}
+    return {"states": {"c": {"leader": leader, "follower1": follower}},
+            "metrics": {"controllers": {"c": {"follower1": {"distance_error": summary}}}}}
+
+
+def test_metric_sign_is_measured_not_assumed():
+    from review.convention import eq49, metric_sign
+
+    gap = 0.52 - math.hypot(0.49, 0.11)  # Table 5 follower 1 start, leader at the origin: l_ref - l = 0.0178
+    assert metric_sign(_fake_sim(gap), "c", "follower1", 0.52) == 1
+    assert metric_sign(_fake_sim(-gap), "c", "follower1", 0.52) == -1
+    with pytest.raises(ValueError, match="neither"):
+        metric_sign(_fake_sim(0.3), "c", "follower1", 0.52)
+    flipped = eq49({"min": -0.1, "max": 0.2, "initial": 0.05, "final": -0.01, "rms": 0.1}, -1)
+    assert flipped == {"min": -0.2, "max": 0.1, "initial": -0.05, "final": 0.01, "rms": 0.1}
+
+
+def test_errata_state_pid_ranges_in_eq49_sign_consistently():
+    """Ranges of l_ref - l and phi_ref - phi computed here from the simulated states, not from the metrics."""
+    from derive.errata.numbers import snum
+    from flatsim import model, scenarios, simulate, thesis
+
+    result = simulate.run(scenarios.load("thesis"))
+    geo = thesis.TABLE5["follower1"]
+    ranges = {}
+    for ctrl in ("pid_as_printed", "pid"):
+        lead, fol = result.states[ctrl]["leader"], result.states[ctrl]["follower1"]
+        lp = np.asarray(model.formation_measure(lead[:, :3], fol[:, :2]))
+        dist = geo["l"] - lp[:, 0]
+        bear = (geo["phi"] - lp[:, 1] + np.pi) % (2 * np.pi) - np.pi
+        ranges[ctrl] = (dist.min(), dist.max(), bear.min(), bear.max())
+    text = (DOCS / "ERRATA.md").read_text()
+    d_lo, d_hi, _, _ = ranges["pid_as_printed"]
+    assert f"distance error {snum(d_lo)} to {snum(d_hi)} m" in text  # eq 68's consequence
+    assert f"simulated {snum(d_lo)} to {snum(d_hi)} m" in text  # table 6, same order
+    assert f"{snum(d_hi)} to {snum(d_lo)}" not in text  # never the mirrored interval
+    printed = thesis.TABLE6["pid"]
+    gaps = {c: sum(abs(p - g) for p, g in zip((*printed["distance_error"], *printed["bearing_error"]), r,
+                                              strict=True)) for c, r in ranges.items()}
+    best = min(gaps, key=gaps.get)
+    assert f"({best}) than to" in text and f"summed gap of the four range ends {snum(gaps[best])}" in text

@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import functools
+
 import numpy as np
 import pytest
 import sympy as sp
@@ -42,7 +44,7 @@ def symbolic(spec, inputs):
     values = [col for x in inputs for col in x.reshape(N, -1).T]
     results = []
     for out in spec.outs:
-        f = sp.lambdify(symbols, list(out.exprs), modules="numpy")
+        f = sp.lambdify(symbols, list(spec.expanded(out)), modules="numpy")
         cols = [np.broadcast_to(np.asarray(c, float), (N,)) for c in f(*values)]
         rows, width = out.exprs.shape
         results.append(np.stack(cols, axis=-1).reshape((N, rows) if width == 1 else (N, rows, width)))
@@ -98,3 +100,68 @@ def test_printed_model_matches_the_transcription(name, rng):
     got = getattr(printed_model, name)(*inputs)
     (want,) = symbolic(spec, inputs)
     close(got, want, name)
+
+
+# ------------------------------------------------------------------ compact forms and the review surface
+NAMED = ["flat_to_state", "kin_flat_to_state", "state_to_flat", "kin_state_to_flat", "kin_decouple",
+         "kin_decouple_rate", "torque_decouple", "formation_reference", "formation_reference_flat", "formation_measure"]
+
+
+@functools.cache
+def _full_forms() -> dict[str, list[sp.Matrix]]:
+    """The derivation's own results in the inputs only (derive.flatness, derive.formation)."""
+    from derive import flatness as fl
+    from derive import formation as fm
+
+    s5, tau5 = fl.flat_to_state()
+    ks, ki = fl.kinematic_flat_to_state()
+    return {"flat_to_state": [s5, tau5], "kin_flat_to_state": [ks, ki], "state_to_flat": [fl.state_to_flat()],
+            "kin_state_to_flat": [fl.kinematic_state_to_flat()], "kin_decouple": [fl.decouple_inverse()],
+            "kin_decouple_rate": [fl.decouple_inverse_rate()], "torque_decouple": [fl.torque_decouple()],
+            "formation_reference": [fm.reference_from_heading()],
+            "formation_reference_flat": [fm.reference_from_flat()], "formation_measure": [fm.measure()]}
+
+
+@pytest.mark.parametrize("name", NAMED)
+def test_named_forms_equal_the_full_derivation(name, rng):
+    """The code written in named quantities evaluates the derivation's full expressions."""
+    spec = SPECS[name]
+    inputs = [draw(a, rng) for a in spec.args]
+    got = getattr(numpy_model, name)(*inputs)
+    got = got if isinstance(got, tuple) else (got,)
+    symbols = [s for a in spec.args for s in a.symbols]
+    values = [col for x in inputs for col in x.reshape(N, -1).T]
+    for g, full in zip(got, _full_forms()[name], strict=True):
+        f = sp.lambdify(symbols, list(full), modules="numpy")
+        want = np.stack([np.broadcast_to(np.asarray(c, float), (N,)) for c in f(*values)], axis=-1)
+        if name == "formation_measure":  # atan2(sin, cos) wraps the bearing: compare modulo 2 pi
+            want[:, 1] = np.angle(np.exp(1j * want[:, 1]))
+        close(g.reshape(N, -1), want.reshape(N, -1), name)
+
+
+def test_operation_counts_by_hand():
+    from derive.opcount import count
+
+    a, b, c, x, y, z = sp.symbols("a b c x y z")
+    assert count([a * b + c]).text() == "1 additions, 1 multiplications, 0 divisions, 0 function calls"
+    op = count([x / (y * z), sp.sin(x) ** 2, sp.sqrt(x), 3 * a - b])
+    assert (op.additions, op.multiplications, op.divisions) == (1, 3, 1)  # y*z, sin^2, 3*a; x / (...)
+    assert dict(op.calls) == {"sin": 1, "sqrt": 1}
+
+
+def test_formulas_and_functions_name_each_other():
+    """EQUATIONS.md names the function of each formula; each function names its formulas and named quantities."""
+    import inspect
+
+    from derive.build import ROOT
+    from derive.document import numbers_by_function
+
+    text = (ROOT / "generated" / "EQUATIONS.md").read_text()
+    for name, numbers in numbers_by_function().items():
+        doc = inspect.getdoc(getattr(numpy_model, name))
+        assert "(" + ", ".join(f"G{n}" for n in numbers) + ") in generated/EQUATIONS.md" in doc, name
+        assert "Operations after CSE:" in doc and f"`numpy_model.{name}`" in text, name
+        source = inspect.getsource(getattr(numpy_model, name))
+        for item in SPECS[name].where:
+            assert f"\n    {item.symbol.name} = " in source, (name, item.symbol.name)
+    assert set(numbers_by_function()) == set(SPECS)  # every emitted function has a displayed formula

@@ -11,7 +11,7 @@ from derive import projection as pj
 from derive.errata.compare import TABLE3
 from derive.errata.latex import plain
 from derive.errata.numbers import ZERO, num
-from derive.errata.record import ClaimResult
+from derive.errata.record import AMBIGUOUS, ClaimResult
 from derive.symbols import omega, v
 
 
@@ -27,13 +27,18 @@ def claim_spin() -> ClaimResult:
     same = [float(sol[q].subs({wr: 1, wl: 1}).subs(TABLE3)) for q in (v, omega)]
     opposite = [float(sol[q].subs({wr: 1, wl: -1}).subs(TABLE3)) for q in (v, omega)]
     text_holds = abs(same[0]) < ZERO and abs(same[1]) > ZERO and abs(opposite[1]) < ZERO
-    status = "reproduced" if text_holds else "not reproduced"
+    swapped = abs(same[1]) < ZERO and abs(opposite[0]) < ZERO
+    # the sentence does not say whether "direction" is the wheel rate of eq 11 or the motor's rotation sense
+    status = "reproduced" if text_holds else (AMBIGUOUS if swapped else "not reproduced")
     return _result("spin", status,
                        f"eq 11 inverted: v = {plain(sol[v])}, omega = {plain(sol[omega])}. Equal speeds in the same "
                        f"direction (1 rad/s each) give v = {num(same[0])} m/s, omega = {num(same[1])}: a straight "
                        "line; "
                        f"opposite directions give v = {num(opposite[0])}, omega = {num(opposite[1])} rad/s: a spin. "
-                       "The text swaps the two cases.")
+                       "Read with eq 11's wheel rates (both positive when rolling forward) the text swaps the two "
+                       "cases; read with 'direction' as each motor's rotation sense seen from outside the robot "
+                       "(the two motors mounted mirror-wise, so equal wheel rates are opposite motor senses) the "
+                       "text is right. The sentence does not say which, so it is ambiguous, not wrong.")
 
 
 def claim_singular() -> ClaimResult:

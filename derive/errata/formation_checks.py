@@ -95,7 +95,9 @@ def consequence_eq_28() -> str:
         a = reference_point((0.0, 0.0), THETA_PLAN, l_, phi_)
         p = reference_point((0.0, 0.0), THETA_PLAN, l_, phi_, theta_in_ref=0.0)
         shifts.append(f"{name} {num(np.linalg.norm(a - p))} m")
-    return ("The printed reference turns with the follower's own heading. At t = 0 the followers start with heading 0 "
+    return ("Using theta_i or theta_j in the reference is a convention, not an error in itself; eq 28's theta_i "
+            "is inconsistent with eq 27 (see eqs 27-28), and the printed reference turns with the follower's own "
+            "heading. At t = 0 the followers start with heading 0 "
             f"(Table 4/5) while the planned leader heading is {num(THETA_PLAN)} rad: the printed reference point lies "
             f"{', '.join(shifts)} away from the derived one. Once a follower's heading equals the leader's (formation "
             "kept on the straight Table 4 path) the two coincide; theta_ref = theta_i also makes e_theta of eqs 57-59 "
@@ -184,7 +186,8 @@ def check_eq_30() -> Verdict:
 
 def consequence_eqs_60_61() -> str:
     """As eq 28, in flat output space."""
-    return ("As for eq 28: " + consequence_eq_28().split(". ", 1)[1] + " In flat output space theta_i is the "
+    return ("As for eq 28 (a convention, inconsistent with eq 27 rather than wrong): "
+            + consequence_eq_28().split("heading. ", 1)[1] + " In flat output space theta_i is the "
             "follower's own flat heading atan2(F2^{fs}', F1^{fs}'), so eqs 60-61 define each reference through the "
             "motion of the robot that is to track it.")
 

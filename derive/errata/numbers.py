@@ -1,7 +1,9 @@
 """How the errata print numbers (no SymPy: the review stage uses the same functions).
 
-Every printed number is rounded to 4 significant digits (and values below ``1e-9`` are
-printed as 0), so the text does not depend on floating-point last bits.
+Every printed number is rounded to 4 significant digits, never to a fixed number of
+decimals (a deviation of 3e-7 m prints as 3e-07, not as 0). A magnitude below
+:data:`ROUND_OFF` is floating-point round-off, not a result, and prints as "below 1e-12"
+(or as 0 inside a coordinate tuple), so the text does not depend on last bits.
 """
 
 from __future__ import annotations
@@ -11,30 +13,32 @@ from typing import Any
 
 import numpy as np
 
-#: below this a numeric difference counts as zero
+#: below this a numeric difference counts as zero (symbolic comparisons at a point)
 ZERO = 1e-9
-#: simulated errors below this print as 0 (integration residue, not a result)
-SIM_ZERO = 1e-6
+#: magnitudes below this are floating-point round-off
+ROUND_OFF = 1e-12
 
 
-def num(value: float, sig: int = 4, zero: float = ZERO) -> str:
-    """``value`` with ``sig`` significant digits; ``|value| < zero`` prints as ``0``."""
+def num(value: float, sig: int = 4, zero: str = f"below {ROUND_OFF:g}") -> str:
+    """``value`` with ``sig`` significant digits; round-off (``|value| < ROUND_OFF``) prints as ``zero``."""
     value = float(value)
     if not math.isfinite(value):
         return str(value)
-    if abs(value) < zero:
+    if value == 0.0:
         return "0"
+    if abs(value) < ROUND_OFF:
+        return zero
     return f"{value:.{sig}g}"
 
 
 def snum(value: float) -> str:
-    """A simulated quantity: :func:`num` with residues below ``SIM_ZERO`` printed as 0."""
-    return num(value, zero=SIM_ZERO)
+    """A simulated quantity: :func:`num` (kept as a name for the review stage)."""
+    return num(value)
 
 
 def vec(values: Any) -> str:
-    """A tuple of numbers, each with :func:`num`."""
-    return "(" + ", ".join(num(v_) for v_ in np.ravel(values)) + ")"
+    """A tuple of numbers, each with :func:`num`; a round-off coordinate prints as 0."""
+    return "(" + ", ".join(num(v_, zero="0") for v_ in np.ravel(values)) + ")"
 
 
 def decimals(text: str) -> int:

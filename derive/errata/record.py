@@ -22,6 +22,8 @@ from typing import Any
 MATCHES, DIFFERS, NOT_COMPARABLE = "matches", "differs", "not comparable"
 #: claim statuses
 REPRODUCED, NOT_REPRODUCED, UNTESTABLE = "reproduced", "not reproduced", "untestable as stated"
+#: a sentence with two readings, one reproduced and one not
+AMBIGUOUS = "ambiguous"
 
 
 @dataclass(frozen=True)

@@ -122,13 +122,13 @@ def check_table_5() -> Verdict:
             (lx, ly), th = leader[when]
             dpos = np.array(ref(lx, ly, th, l_, phi_), dtype=float)
             dplan = np.array(ref(lx, ly, THETA_PLAN, l_, phi_), dtype=float)
-            gap = float(np.max(np.abs(p - dpos)))
-            ok = gap <= tol
+            gap = float(np.linalg.norm(p - dpos))  # Euclidean, like every distance of the errata
+            ok = gap <= tol * math.sqrt(2)  # each coordinate rounded to the printed precision
             bad += not ok
             lm, pm = meas(lx, ly, th, *p)
+            beyond = "" if ok else f", beyond the printed precision {num(tol)} m per coordinate"
             parts.append(f"{name} {when}: printed {vec(p)}, derived {vec(dpos)} ({'within' if ok else 'off by'} "
-                         f"{num(gap)} m{'' if ok else ', beyond the printed precision ' + num(tol)}); the printed "
-                         "point "
+                         f"{num(gap)} m (Euclidean){beyond}); the printed point "
                          f"measures l = {num(lm)}, phi = {num(pm)}; with the plan's heading {num(THETA_PLAN)} the "
                          f"reference is {vec(dplan)}")
             derived_txt.append(f"{name} {when} {vec(dpos)}")
@@ -140,8 +140,9 @@ def check_table_5() -> Verdict:
         ratios.append(f"{name} final = {num(c_, 3)} x leader goal (residual {num(np.linalg.norm(p - c_ * goal))} m)")
     detail = (f"{bad} of {2 * len(rows)} positions are not where eq 28 (derived, leader heading from Table 4) puts "
               "them "
-              f"(tolerance {num(tol)} m, the printed precision). " + "; ".join(parts) + ". The final positions lie on "
-              "the leader's line: " + "; ".join(ratios) + ". (Table 5 heads the distance column d^{ref}; it is "
+              f"(Euclidean distance, tolerance {num(tol)} m per coordinate, the printed precision). "
+              + "; ".join(parts) + ". The final positions lie on the leader's line: " + "; ".join(ratios)
+              + ". (Table 5 heads the distance column d^{ref}; it is "
                                                           "l^{ref}.)")
     verdict = DIFFERS if bad else MATCHES
     conseq = consequence_table_5() if bad else ""
@@ -162,7 +163,7 @@ def consequence_table_5() -> str:
         lm, _ = meas(0.0, 0.0, 0.0, float(row[0]), float(row[2]))
         starts.append(f"{name} {num(l_ - lm)} m")
         goal_ref = np.array(ref(1.5, 0.5, THETA_PLAN, l_, phi_), dtype=float)
-        ends.append(f"{name} {num(np.linalg.norm(goal_ref - np.array([float(row[1]), float(row[3])])))} m")
+        ends.append(f"{name} {num(np.linalg.norm(goal_ref - np.array([float(row[1]), float(row[3])])))} m (Euclidean)")
     return ("Started at Table 5's positions the followers begin with distance errors l_ref - l of "
             + ", ".join(starts) + " (follower 1's is the 0.018 m of Table 6's flatness row). A follower that tracks "
                                   "its "
