@@ -15,6 +15,7 @@ import numpy as np
 from flatsim import model
 from flatsim.angles import wrap_angle
 from flatsim.model import FloatArray
+from flatsim.proximity import closest_approach
 
 if TYPE_CHECKING:
     from flatsim.sim.run import Result
@@ -109,37 +110,6 @@ def safety_warnings(metrics: dict[str, Any]) -> list[str]:
 
 
 #: at most this many instants are searched for the closest pair in large teams
-MAX_PAIR_SAMPLES = 75
-
-
-def closest_approach(time: FloatArray, xy: FloatArray) -> tuple[float, float, tuple[int, int], FloatArray]:
-    """Minimum distance between any two robots over time.
-
-    ``xy`` ``(n_t, n_robots, 2)``. Returns ``(distance, time, (i, j), per-instant minima)``;
-    teams of more than 100 robots are searched at most at :data:`MAX_PAIR_SAMPLES` instants.
-    Pairwise squared distances come from one matrix product per instant; the closest pair's
-    distance is then recomputed directly.
-    """
-    n_t, n, _ = xy.shape
-    if n < 2:
-        return float("inf"), 0.0, (0, 0), np.full(n_t, np.inf)
-    idx = np.arange(n_t) if n <= 100 else np.unique(np.linspace(0, n_t - 1, MAX_PAIR_SAMPLES).astype(int))
-    minima = np.empty(len(idx))
-    pairs = np.empty((len(idx), 2), dtype=int)
-    for a, k in enumerate(idx):
-        p = xy[k] - xy[k].mean(axis=0)  # centred: smaller cancellation in |a|^2 + |b|^2 - 2 a.b
-        sq = np.einsum("ij,ij->i", p, p)
-        d2 = sq[:, None] + sq[None, :] - 2 * (p @ p.T)
-        np.fill_diagonal(d2, np.inf)
-        flat = int(np.argmin(d2))
-        i, j = divmod(flat, n)
-        pairs[a] = (min(i, j), max(i, j))
-        minima[a] = float(np.linalg.norm(xy[k, i] - xy[k, j]))
-    best = int(np.argmin(minima))
-    return float(minima[best]), float(time[idx[best]]), (int(pairs[best, 0]), int(pairs[best, 1])), \
-        np.interp(np.arange(n_t), idx, minima)
-
-
 def team_summary(result: Result, variant: str) -> dict[str, Any]:
     """Whole-team figures for one controller: formation error, closest approach, safety."""
     sc = result.scenario

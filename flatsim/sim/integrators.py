@@ -86,7 +86,7 @@ def integrate_casadi(loop: ClosedLoop, X0: FloatArray, plan_jets: FloatArray, no
     if tail:
         functions[("tail", tail)] = casadi_blocks(step, tail)
     functions[("rate", 0)] = f
-    runners = dict(zip(functions, cc.maybe_compile(list(functions.values()), compiled), strict=True))
+    runners = dict(zip(functions, cc.maybe_compile(list(functions.values()), compiled, team_size=n), strict=True))
     plan = np.ascontiguousarray(plan_jets.reshape(len(plan_jets), 8))  # rows F..F''' row-major
     exo = Exogenous(loop.perturbations, loop.h, n)
 
