@@ -15,7 +15,7 @@ import numpy as np
 from flatsim import formations as fm
 from flatsim import thesis
 from flatsim.scenarios.types import FOLLOW_MODES, ScenarioError
-from flatsim.schema import Table, default_of
+from flatsim.schema import Table, check, choose, default_of
 
 #: follower gains of a formation unless overridden (follower 1 of sections 5.2.2.1-5.2.2.2)
 DEFAULT_FLATNESS: dict[str, float] = dict(thesis.FLATNESS_GAINS["follower1"])
@@ -53,23 +53,20 @@ def expand_formation(f: Table, leader_start: tuple[float, float, float]) -> list
     pid = f.get("pid", "any", default=DEFAULT_PID)
     follow = f.choice("follow", FOLLOW_MODES, "follow mode", default_of(Formation, "follow"))
     f.done()
+    par = _parents(f, topology, n)
+    if l_phi is not None:
+        lp = np.array(_pairs(f, "l_phi", l_phi, n, "pairs [l, phi]"))
+    else:
+        if isinstance(shape, str):
+            choose(shape, fm.SHAPES, f"{f.where}.shape", "shape (or an explicit list)", ScenarioError)
     try:
-        par = fm.parents(topology, n) if isinstance(topology, str) else [int(p) for p in topology]
-        if len(par) != n:
-            raise ValueError(f"topology: expected {n} parents, got {len(par)}")
-        fm.check_parents(par)
         if l_phi is not None:
-            lp = np.asarray(l_phi, dtype=float)
-            if lp.shape != (n, 2):
-                raise ValueError(f"l_phi: expected {n} pairs [l, phi], got shape {lp.shape}")
             offsets = fm.l_phi_to_offsets(lp, par)
         else:
             offsets = (fm.shape_offsets(shape, n, spacing) if isinstance(shape, str)
-                       else np.asarray(shape, dtype=float))
-            if offsets.shape != (n, 2):
-                raise ValueError(f"shape: expected {n} body-frame offsets [forward, left], got shape {offsets.shape}")
+                       else np.array(_pairs(f, "shape", shape, n, "body-frame offsets [forward, left]")))
             lp = fm.offsets_to_l_phi(offsets, par)
-    except (ValueError, TypeError) as exc:
+    except ValueError as exc:
         raise ScenarioError(f"{f.where}.{exc}") from None
     starts = fm.world_poses(offsets, leader_start)
     names = ["leader", *[f"follower{i}" for i in range(1, n + 1)]]
@@ -79,3 +76,29 @@ def expand_formation(f: Table, leader_start: tuple[float, float, float]) -> list
          "follow": follow}
         for i in range(1, n + 1)
     ]
+
+
+def _parents(f: Table, topology: Any, n: int) -> list[int]:
+    """The parent index of each follower: a named topology, or a list of whole numbers."""
+    where = f"{f.where}.topology"
+    if isinstance(topology, str):
+        choose(topology, fm.TOPOLOGIES, where, "topology (or a list of parents)", ScenarioError)
+        par = fm.parents(topology, n)
+    else:
+        if not isinstance(topology, list) or len(topology) != n:
+            size = len(topology) if isinstance(topology, list) else "not a list"
+            raise ScenarioError(f"{where}: expected a name or {n} parent indices, got {size}")
+        par = [check(p, "int", f"{where}[{i}]", ScenarioError) for i, p in enumerate(topology)]
+    try:
+        fm.check_parents(par)
+    except ValueError as exc:
+        raise ScenarioError(f"{f.where}.{exc}") from None
+    return par
+
+
+def _pairs(f: Table, key: str, value: Any, n: int, what: str) -> list[tuple[float, ...]]:
+    """``n`` pairs of finite numbers of ``f[key]`` (explicit offsets or ``[l, phi]``)."""
+    where = f"{f.where}.{key}"
+    if not isinstance(value, list) or len(value) != n:
+        raise ScenarioError(f"{where}: expected {n} {what}, got {len(value) if isinstance(value, list) else 'none'}")
+    return [check(v, "point", f"{where}[{i}]", ScenarioError) for i, v in enumerate(value)]

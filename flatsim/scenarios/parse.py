@@ -8,7 +8,7 @@ user's file. Every problem raises :class:`ScenarioError` with one line naming th
 from __future__ import annotations
 
 import math
-import tomllib
+import re
 from importlib import resources
 from pathlib import Path
 from typing import Any
@@ -16,6 +16,7 @@ from typing import Any
 from flatsim import planning
 from flatsim.params import RobotParams
 from flatsim.scenarios.formation_table import expand_formation
+from flatsim.scenarios.resources import check_resources, divides
 from flatsim.scenarios.types import (
     CONTROLLERS,
     DEFAULT_DT,
@@ -32,7 +33,18 @@ from flatsim.scenarios.types import (
     ScenarioError,
     TorqueLevel,
 )
-from flatsim.schema import Table, default_of, is_number
+from flatsim.schema import (
+    MAX_MAGNITUDE,
+    MAX_NAME,
+    Table,
+    check,
+    check_name,
+    default_of,
+    is_number,
+    parse_toml,
+    read_toml,
+    show,
+)
 
 PACKAGE = "flatsim.scenarios"
 
@@ -46,36 +58,41 @@ def shipped_mapping(name: str) -> dict[str, Any]:
     """The parsed TOML of the shipped scenario ``name`` (a fresh mapping, free to edit)."""
     if name not in available():
         raise ScenarioError(f"scenario: unknown scenario {name!r} (shipped: {', '.join(available())})")
-    return tomllib.loads(resources.files(PACKAGE).joinpath(f"{name}.toml").read_text())
+    return parse_toml(resources.files(PACKAGE).joinpath(f"{name}.toml").read_text(encoding="utf-8"), name,
+                      ScenarioError)
 
 
 def load(name_or_path: str | Path) -> Scenario:
     """Load a shipped scenario by name, or a TOML file by path.
 
+    A path must be a regular file of at most 1 MiB of UTF-8 TOML (:func:`flatsim.schema.read_toml`).
+
     Raises
     ------
     ScenarioError
         Unknown name, unreadable file, invalid TOML, or any invalid field.
+    flatsim.schema.ResourceError
+        The run would need more memory than the limit (:mod:`flatsim.scenarios.resources`).
     """
-    text, source = _read(name_or_path)
-    try:
-        data = tomllib.loads(text)
-    except tomllib.TOMLDecodeError as exc:
-        raise ScenarioError(f"{source}: invalid TOML: {exc}") from None
+    data, source = _read(name_or_path)
     return from_mapping(data, source=source)
 
 
-def _read(name_or_path: str | Path) -> tuple[str, str]:
+def _read(name_or_path: str | Path) -> tuple[dict[str, Any], str]:
     key = str(name_or_path)
     if key in available():
-        return resources.files(PACKAGE).joinpath(f"{key}.toml").read_text(), key
+        return shipped_mapping(key), key
     path = Path(key)
     if path.suffix != ".toml" and not path.exists():
-        raise ScenarioError(f"scenario: unknown scenario {key!r} (shipped: {', '.join(available())}; or a .toml path)")
-    try:
-        return path.read_text(), str(path)
-    except OSError as exc:
-        raise ScenarioError(f"scenario: cannot read {path}: {exc.strerror}") from None
+        raise ScenarioError(f"scenario: unknown scenario {show(key)} (shipped: {', '.join(available())}; "
+                            "or a .toml path)")
+    return read_toml(path, ScenarioError), str(path)
+
+
+def default_name(source: str) -> str:
+    """The name of a scenario that gives none: its file's stem, made a safe name."""
+    stem = re.sub(r"[^A-Za-z0-9_.-]", "_", Path(source).stem).lstrip(".")[:MAX_NAME]
+    return stem or "scenario"
 
 
 def _gains(t: Table, key: str, names: tuple[str, ...], required: bool) -> dict[str, float]:
@@ -118,18 +135,19 @@ def _followers(top: Table, leader: Leader, controllers: tuple[str, ...]) -> tupl
         raise top.fail("followers", "expected an array of tables ([[followers]])")
     needs_flat = "flatness" in controllers
     needs_pid = any(c.startswith("pid") for c in controllers)
+    parent, follow = default_of(Follower, "parent"), default_of(Follower, "follow")  # once, not per follower
     followers = []
     for i, item in enumerate(raw):
         t = Table(item, f"{top.where}.followers[{i}]", ScenarioError)
         followers.append(Follower(
-            name=t.get("name", "str", default=f"follower{i + 1}"),
+            name=check_name(t.get("name", "any", default=f"follower{i + 1}"), f"{t.where}.name", ScenarioError),
             l=t.get("l", "positive", required=True),
             phi=t.get("phi", "number", required=True),
             start=t.get("start", "pose", required=True),
-            parent=t.get("parent", "str", default=default_of(Follower, "parent")),
+            parent=check_name(t.get("parent", "any", default=parent), f"{t.where}.parent", ScenarioError),
             flatness=_gains(t, "flatness", FLATNESS_GAINS, needs_flat),
             pid=_gains(t, "pid", PID_GAINS, needs_pid),
-            follow=t.choice("follow", FOLLOW_MODES, "follow mode", default_of(Follower, "follow")),
+            follow=t.choice("follow", FOLLOW_MODES, "follow mode", follow),
         ))
         t.done()
     _check_names(followers)
@@ -137,7 +155,8 @@ def _followers(top: Table, leader: Leader, controllers: tuple[str, ...]) -> tupl
 
 
 def _check_names(followers: list[Follower]) -> None:
-    names = ["leader"]
+    """Unique robot names, each parent the leader or an earlier follower (a set: O(n))."""
+    names = {"leader"}
     for i, f in enumerate(followers):
         if f.name in names:
             raise ScenarioError(f"scenario.followers[{i}].name: duplicate robot name {f.name!r}")
@@ -145,18 +164,36 @@ def _check_names(followers: list[Follower]) -> None:
             raise ScenarioError(
                 f"scenario.followers[{i}].parent: {f.parent!r} is not the leader or an earlier follower"
             )
-        names.append(f.name)
+        names.add(f.name)
+
+
+def _count_followers(top: Table) -> int:
+    """How many followers the scenario will have, read before any is built (for the resource check)."""
+    if "formation" in top:
+        f = Table(top.data["formation"], f"{top.where}.formation", ScenarioError)
+        return int(f.get("n_followers", "count", required=True))
+    raw = top.data.get("followers", [])
+    return len(raw) if isinstance(raw, list) else 0
 
 
 def from_mapping(data: dict[str, Any], source: str = "<mapping>") -> Scenario:
     """Validate a scenario mapping (the parsed TOML) into a :class:`Scenario`."""
     top = Table(data, "scenario", ScenarioError)
-    name = top.get("name", "str", default=Path(source).stem)
+    name = check_name(top.get("name", "any", default=default_name(source)), "scenario.name", ScenarioError)
     duration = top.get("duration", "positive", required=True)
     dt = top.get("dt", "positive", default=DEFAULT_DT)
     if dt > duration:
         raise top.fail("dt", f"must not exceed duration ({duration}), got {dt}")
+    if not divides(duration, dt):
+        raise top.fail("dt", f"must divide duration ({duration}) into whole steps, got {dt} "
+                             f"({duration / dt:.6g} steps)")
     record_dt = top.get("record_dt", "positive", default=default_of(Scenario, "record_dt"))
+    if record_dt is not None:
+        if record_dt > duration:
+            raise top.fail("record_dt", f"must not exceed duration ({duration}), got {record_dt}")
+        if record_dt < dt or not divides(record_dt, dt):
+            raise top.fail("record_dt", f"must be a whole multiple of dt ({dt}), got {record_dt}")
+    max_memory_gb = top.get("max_memory_gb", "positive", default=default_of(Scenario, "max_memory_gb"))
     safety_radius = top.get("safety_radius", "positive", default=default_of(Scenario, "safety_radius"))
     controllers = top.get("controllers", "strlist", default=CONTROLLERS)
     for i, c in enumerate(controllers):
@@ -165,6 +202,8 @@ def from_mapping(data: dict[str, Any], source: str = "<mapping>") -> Scenario:
     if len(set(controllers)) != len(controllers):
         raise top.fail("controllers", "each controller may appear once")
     pf = top.table("params")
+    for key, value in pf.data.items():
+        check(value, "number", f"scenario.params.{key}", ScenarioError)
     try:
         params = RobotParams.from_mapping(pf.data, where="scenario.params")
     except ValueError as exc:
@@ -182,12 +221,23 @@ def from_mapping(data: dict[str, Any], source: str = "<mapping>") -> Scenario:
     if perturbations.torque_level and plant != "torque":
         raise top.fail("perturbations", 'torque-level perturbations need plant = "torque"')
 
-    followers = _followers(top, leader, controllers)
     torque_level = torque_level_from(top.get("torque_level", "any"), error=ScenarioError)
+    if torque_level is not None:
+        if torque_level.dt > duration:
+            raise ScenarioError(f"scenario.torque_level.dt: must not exceed duration ({duration}), "
+                                f"got {torque_level.dt}")
+        if not divides(duration, torque_level.dt):
+            raise ScenarioError(f"scenario.torque_level.dt: must divide duration ({duration}) into whole steps, "
+                                f"got {torque_level.dt}")
+    record_every = 1 if record_dt is None else max(1, round(record_dt / dt))
+    check_resources(duration, dt, record_every, _count_followers(top), len(controllers), "open_loop" in controllers,
+                    perturbations.leader_delay > 0, None if torque_level is None else torque_level.dt,
+                    max_memory_gb)
+    followers = _followers(top, leader, controllers)
     top.done()
     return Scenario(name, duration, dt, tuple(controllers), params, leader, followers,
                     epsilon, pid_filter, source, record_dt, safety_radius, plant, perturbations, inner_gains,
-                    torque_level)
+                    torque_level, max_memory_gb)
 
 
 def _perturbations(f: Table) -> Perturbations:
@@ -247,8 +297,8 @@ def torque_level_from(data: Any, where: str = "scenario.torque_level",
 
     poles = t.get("poles", "any", default=list(d("poles")))
     if not (isinstance(poles, list) and len(poles) == 3
-            and all(is_number(p) and math.isfinite(p) and p < 0 for p in poles)):
-        raise t.fail("poles", f"expected 3 negative real poles, got {poles!r}")
+            and all(is_number(p) and math.isfinite(p) and -MAX_MAGNITUDE <= p < 0 for p in poles)):
+        raise t.fail("poles", f"expected 3 negative real poles of magnitude <= {MAX_MAGNITUDE:.3g}, got {show(poles)}")
     out = TorqueLevel(
         poles=tuple(float(p) for p in poles),  # type: ignore[arg-type]  # three, checked above
         epsilon=t.get("epsilon", "nonneg", default=d("epsilon")),

@@ -146,7 +146,8 @@ class Scenario:
     epsilon: float = 0.01
     #: rad/s, first-order filter N of the PID derivative terms
     pid_filter: float = 100.0
-    source: str = ""
+    #: where it was read from (provenance: not compared, a saved and re-read scenario is equal)
+    source: str = field(default="", compare=False)
     record_dt: float | None = None
     safety_radius: float = 0.2
     plant: str = "kinematic"
@@ -155,6 +156,14 @@ class Scenario:
     inner_gains: tuple[float, float] = (20.0, 20.0)
     #: optional ``[torque_level]``: the leader also on the torque plant
     torque_level: TorqueLevel | None = None
+    #: GB, the memory limit of this scenario's run (default: ``FLATSIM_MAX_MEMORY_GB``, else half the available)
+    max_memory_gb: float | None = None
+
+    def to_toml(self) -> str:
+        """This scenario as a scenario file (:func:`flatsim.scenarios.dump`); re-loading it gives an equal one."""
+        from flatsim.scenarios.dump import dump  # the writer sits above the types
+
+        return dump(self)
 
     @property
     def record_every(self) -> int:
