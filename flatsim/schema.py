@@ -122,8 +122,10 @@ def check(value: Any, kind: Kind, where: str, error: type[Exception] = ValueErro
             item: Kind = "str" if kind == "strlist" else "number"
             return tuple(check(v, item, f"{where}[{i}]", error) for i, v in enumerate(value))
         for i, v in enumerate(value):
-            if not (isinstance(v, str) or (is_number(v) and math.isfinite(v))):
+            if not (isinstance(v, str) or is_number(v)):
                 raise error(f"{where}[{i}]: expected a number or a string, got {show(v)}")
+            if is_number(v):
+                check(v, "number", f"{where}[{i}]", error)
         return tuple(float(v) if isinstance(v, int) else v for v in value)
     raise AssertionError(kind)
 
@@ -213,6 +215,12 @@ def check_name(value: Any, where: str, error: type[Exception] = ValueError) -> s
     if not NAME_PATTERN.fullmatch(value):
         raise error(f"{where}: use letters, digits, '_', '-' and '.' (not first) only, got {show(value)}")
     return value
+
+
+def name_from(source: str, fallback: str = "scenario") -> str:
+    """A safe name made of the stem of the file ``source`` (the name of a file that gives none)."""
+    stem = re.sub(r"[^A-Za-z0-9_.-]", "_", Path(source).stem).lstrip(".")[:MAX_NAME]
+    return stem or fallback
 
 
 def depth(data: Any) -> int:

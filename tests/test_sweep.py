@@ -8,11 +8,14 @@ the CLI must reproduce its table byte for byte.
 from __future__ import annotations
 
 import copy
+import io
 import json
 import os
 import signal
+import socket
 import subprocess
 import sys
+import threading
 import time
 from pathlib import Path
 
@@ -22,6 +25,8 @@ import pytest
 from flatsim import scenarios, simulate
 from flatsim import sweep as sw
 from flatsim.__main__ import main
+from flatsim.schema import ResourceError
+from flatsim.sweep import execute, expansion
 
 ROOT = Path(__file__).resolve().parents[1]
 
@@ -338,15 +343,31 @@ def test_tolerance_range_and_crossing():
     assert sw.tolerance([(0.0, [0.01]), (1.0, [0.02, None])], 0.05, 0.0).high == 0.0  # a failure exceeds
 
 
-def test_progress_bar_shows_runs_and_time_left():
-    import io
+class _Terminal(io.StringIO):
+    def isatty(self) -> bool:
+        return True
 
-    stream = io.StringIO()
-    bar = sw.Progress(10, 2, stream=stream)
+
+def test_progress_bar_shows_runs_and_time_left_on_a_terminal_only():
+    bar = sw.Progress(10, 2, stream=io.StringIO())
     bar.start -= 4.0  # four seconds for the first two new runs
     bar.advance(2)
-    line = stream.getvalue().strip().splitlines()[-1]
+    line = bar.line()  # 6 runs left at 2 s per run: 12 s
     assert "4/10 runs" in line and "0:04 elapsed" in line and "~0:12 left" in line
+    assert bar.stream.getvalue() == ""  # not a terminal: off
+    tty = _Terminal()
+    bar = sw.Progress(10, 2, stream=tty)
+    bar.advance(3)
+    bar.close()
+    assert "5/10" in tty.getvalue()  # drawn (by tqdm when installed, else the minimal bar)
+
+
+def test_the_run_count_is_printed_before_starting(smoke, tmp_path):
+    s, _, _ = smoke
+    stream = io.StringIO()
+    sw.run_sweep(s, tmp_path, max_chunks=1, stream=stream)
+    first = stream.getvalue().splitlines()[0]  # 2 grid points + 2 draws, chunks of 2
+    assert first == "smoke: 4 runs in 2 chunks, 0 chunks (0 runs) done before; running 1 chunks in process"
 
 
 def test_numpy_draws_do_not_depend_on_global_state():
@@ -404,3 +425,173 @@ def test_sweep_and_scenarios_are_packages_of_small_modules_importing_only_public
                 private = [a.name for a in node.names if a.name.startswith("_")]
                 assert not private, f"{path.name} imports {private} from {node.module}"
     assert callable(sw.cli) and sw.available() == ["robustness", "smoke"]  # what `python -m flatsim sweep` uses
+
+
+# ----------------------------------------------------------------------------- inputs no sweep can break (issue 15)
+
+
+def _one_vary(vary: str, study: str = "") -> str:
+    return f"scenario = 'thesis'\n[base]\nduration = 1.0\n[[studies]]\nname = 'a'\n{study}[[studies.vary]]\n{vary}\n"
+
+
+@pytest.mark.parametrize(
+    ("vary", "message"),
+    [
+        ("key = 'control.epsilon'\nop = 'scale'\nexponent = -1\nvalues = [0.0, 2.0]",
+         "sweep.studies[0].vary[0].values: scale factors must be > 0, got [0.0, 2.0]"),
+        ("key = 'control.epsilon'\nop = 'scale'\nvalues = [-2.0]",
+         "sweep.studies[0].vary[0].values: scale factors must be > 0"),
+        ("key = 'control.epsilon'\nop = 'scale'\nexponent = 1e300\nvalues = [2.0]",
+         "sweep.studies[0].vary[0].exponent: magnitude must be <= 1e+09"),
+        ("key = 'control.epsilon'\nop = 'scale'\nexponent = 11\nvalues = [2.0]",
+         "sweep.studies[0].vary[0].exponent: magnitude must be <= 10.0"),
+        ("key = 'control.epsilon'\nvalues = [1e308]", "sweep.studies[0].vary[0].values[0]: magnitude must be <= 1e+09"),
+        ("key = 'control.epsilon'\nrange = [-1e308, 1e308]", "sweep.studies[0].vary[0].range[0]: magnitude"),
+        ("key = 'control.epsilon'\nop = 'scale'\nexponent = 10\nvalues = [1e9]",
+         "scenario.control.epsilon: magnitude must be <= 1e+09, got 1e+88"),
+    ],
+)
+def test_scale_and_range_inputs_fail_with_one_line(tmp_path, vary, message):
+    study = "draws = 2\n" if "range" in vary else ""
+    with pytest.raises(sw.SweepError) as info:
+        sw.load(write(tmp_path / "s.toml", _one_vary(vary, study)))
+    assert message in str(info.value) and "\n" not in str(info.value), str(info.value)
+
+
+@pytest.mark.parametrize(
+    ("study", "runs"),
+    [("draws = 10000000\n", "10000000 runs"), ("repeats = 10000000\n", "10000000 runs"),
+     ("draws = 4\nrepeats = 2501\n", "10004 runs")],
+)
+def test_too_many_runs_fail_before_expanding(tmp_path, study, runs):
+    vary = "key = 'control.epsilon'\nvalues = [0.01]" if "draws" not in study else \
+        "key = 'control.epsilon'\nrange = [0.01, 0.02]"
+    with pytest.raises(ResourceError) as info:
+        sw.load(write(tmp_path / "s.toml", _one_vary(vary, study)))
+    assert runs in str(info.value) and "exceed the limit of 10000" in str(info.value)
+
+
+def test_a_huge_grid_is_counted_not_expanded_and_the_limit_can_be_raised(tmp_path, monkeypatch):
+    """200 x 200 x 200 = 8 000 000 points: the product of the sizes, refused without building them."""
+    values = "values = [" + ", ".join(str(0.01 + i * 1e-4) for i in range(200)) + "]"
+    body = "scenario = 'thesis'\n[[studies]]\nname = 'a'\n" + "".join(
+        f"[[studies.vary]]\nname = 'p{i}'\nkey = 'control.epsilon'\n{values}\n" for i in range(3))
+    path = write(tmp_path / "grid.toml", body)
+    with pytest.raises(ResourceError, match=r"^sweep: 8000000 runs \(a: 8000000\) exceed the limit of 10000"):
+        sw.load(path)
+    small = write(tmp_path / "small.toml", SMALL.replace("values = [0.01]", "values = [0.01, 0.02, 0.03]"))
+    with pytest.raises(ResourceError, match="3 runs"):
+        sw.load(small, max_runs=2)  # the caller's limit (--max-runs)
+    monkeypatch.setenv("FLATSIM_MAX_RUNS", "2")
+    with pytest.raises(ResourceError, match="exceed the limit of 2 "):
+        sw.load(small)
+    assert len(sw.expand(sw.load(small, max_runs=3))) == 3
+    write(small, "max_runs = 3\n" + small.read_text())
+    assert len(sw.expand(sw.load(small))) == 3  # the file's own limit
+    monkeypatch.setenv("FLATSIM_MAX_RUNS", "lots")
+    with pytest.raises(sw.SweepError, match="^FLATSIM_MAX_RUNS: expected a whole number"):
+        sw.run_limit()
+
+
+def test_the_code_version_is_in_the_chunk_fingerprint(smoke, monkeypatch):
+    s, _, _ = smoke
+    runs = sw.expand(s)
+    before = [c.fingerprint for c in sw.chunks(s, runs)]
+    assert expansion.code_version().startswith(__import__("flatsim").__version__ + "+")
+    monkeypatch.setattr(expansion, "code_version", lambda: "0.0.0+edited")
+    after = [c.fingerprint for c in sw.chunks(s, runs)]
+    assert len(set(before) | set(after)) == 4  # every chunk changes: a resume recomputes it
+
+
+def test_shipped_sweeps_are_found_from_a_folder_holding_a_flatsim_folder(tmp_path):
+    (tmp_path / "flatsim").mkdir()  # shadows the package as a namespace package (editable installs)
+    code = "from flatsim.sweep import available, load; print(available(), load('smoke').name)"
+    done = subprocess.run([sys.executable, "-c", code], cwd=tmp_path, capture_output=True, text=True, timeout=120,
+                          env={**os.environ, "PYTHONPATH": str(ROOT)})
+    assert done.returncode == 0 and done.stdout.strip() == "['robustness', 'smoke'] smoke", done.stderr
+
+
+def _children(pid: int) -> set[int]:
+    out = set()
+    for stat_file in Path("/proc").glob("[0-9]*/stat"):
+        try:
+            fields = stat_file.read_text().rsplit(")", 1)[1].split()
+        except OSError:
+            continue
+        if int(fields[1]) == pid:
+            out.add(int(stat_file.parent.name))
+    return out
+
+
+def _alive(pid: int) -> bool:
+    try:
+        state = Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()[0]
+    except OSError:
+        return False
+    return state != "Z"
+
+
+@pytest.mark.skipif(not Path("/proc/self/stat").exists(), reason="reads the process table in /proc (Linux)")
+def test_a_killed_workers_sweep_leaves_no_worker_behind(tmp_path):
+    cmd = [sys.executable, "-m", "flatsim", "sweep", "smoke", "--out", str(tmp_path), "--workers", "2",
+           "--chunk-size", "1", "--no-progress"]
+    proc = subprocess.Popen(cmd, cwd=ROOT, env={**os.environ, "PYTHONPATH": str(ROOT)}, stdout=subprocess.DEVNULL,
+                            stderr=subprocess.DEVNULL)
+    deadline = time.monotonic() + 120
+    workers: set[int] = set()
+    try:
+        while len(workers) < 2:  # the spawn helper (resource tracker) is a child too: wait for both workers
+            assert proc.poll() is None and time.monotonic() < deadline
+            workers = {c for c in _children(proc.pid) if "spawn_main" in Path(f"/proc/{c}/cmdline").read_text()}
+            time.sleep(0.05)
+        proc.send_signal(signal.SIGKILL)
+    finally:
+        proc.wait()
+    deadline = time.monotonic() + 10 * execute.PARENT_POLL + 10
+    while any(_alive(w) for w in workers) and time.monotonic() < deadline:
+        time.sleep(0.1)
+    assert not any(_alive(w) for w in workers)
+
+
+class _Silent:
+    """A loopback TCP listener that accepts and never answers (or answers like an HTTP server)."""
+
+    def __init__(self, reply: bytes = b""):
+        self.sock = socket.socket()
+        self.sock.bind(("127.0.0.1", 0))
+        self.sock.listen(8)
+        self.reply, self.open = reply, []
+        self.address = f"tcp://127.0.0.1:{self.sock.getsockname()[1]}"
+        threading.Thread(target=self.serve, daemon=True).start()
+
+    def serve(self) -> None:
+        while True:
+            try:
+                conn, _ = self.sock.accept()
+            except OSError:
+                return
+            self.open.append(conn)
+            if self.reply:
+                conn.sendall(self.reply)
+
+    def close(self) -> None:
+        self.sock.close()
+        for c in self.open:
+            c.close()
+
+
+@pytest.mark.parametrize("peer", ["silent", "http", "tls", "inproc", "scheme", "closed"])
+def test_a_dask_address_that_is_no_scheduler_fails_in_time_with_one_line(peer):
+    pytest.importorskip("distributed")
+    server = _Silent(b"HTTP/1.0 200 OK\r\nContent-Length: 2\r\n\r\nhi" if peer == "http" else b"")
+    address = {"tls": "tls://127.0.0.1:1", "inproc": "inproc://nothing", "scheme": "http://127.0.0.1:1",
+               "closed": "tcp://127.0.0.1:1"}.get(peer, server.address)
+    start = time.monotonic()
+    try:
+        with pytest.raises(sw.SweepError) as info:
+            execute.check_scheduler(address, timeout=2.0)
+    finally:
+        server.close()
+    message = str(info.value)
+    assert time.monotonic() - start < 2.0 + 3.0, "the time limit did not hold"
+    assert message.startswith("--dask: ") and address in message and "\n" not in message, message

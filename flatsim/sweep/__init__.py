@@ -74,7 +74,7 @@ from flatsim.sweep.execute import metric_rows, run_chunk, run_one, shape_error
 from flatsim.sweep.expansion import Chunk, Run, chunks, expand, grid_points, random_points, run_seed, validate_run
 from flatsim.sweep.figures import study_figure
 from flatsim.sweep.keys import apply, apply_vary, parse_key, scale_key, set_key
-from flatsim.sweep.parse import available, from_mapping, load
+from flatsim.sweep.parse import DEFAULT_MAX_RUNS, available, from_mapping, load, run_limit
 from flatsim.sweep.progress import Progress
 from flatsim.sweep.resume import Outcome, finished, run_sweep
 from flatsim.sweep.spec import (
@@ -103,12 +103,12 @@ from flatsim.sweep.summary import (
 from flatsim.sweep.table import columns, parameter_names, read_csv, table_rows, to_csv, write_outputs, write_parquet
 
 __all__ = [
-    "DISTRIBUTIONS", "FORMAT", "ID_COLUMNS", "METRICS", "METRIC_LABELS", "OPS", "PER_ROBOT", "ROW_COLUMNS", "Chunk",
-    "Criterion", "Outcome", "Progress", "Run", "Study", "Sweep", "SweepError", "Tolerance", "Vary", "answers",
-    "apply", "apply_vary", "available", "by_value", "chunks", "cli", "columns", "compared", "describe", "expand",
-    "finished", "from_mapping", "grid_points", "head_to_head", "load", "metric_label", "metric_rows", "num_text",
-    "numeric_vary", "order_sentence", "parameter_names", "parse_key", "random_points", "read_csv", "render_summary",
-    "run_chunk", "run_one", "run_seed", "run_sweep", "scale_key", "set_key", "shape_error", "shown", "spread",
-    "study_figure", "study_rows", "study_table", "table_rows", "to_csv", "tolerance", "validate_run", "within",
-    "worst", "write_outputs", "write_parquet", "write_report",
+    "DEFAULT_MAX_RUNS", "DISTRIBUTIONS", "FORMAT", "ID_COLUMNS", "METRICS", "METRIC_LABELS", "OPS", "PER_ROBOT",
+    "ROW_COLUMNS", "Chunk", "Criterion", "Outcome", "Progress", "Run", "Study", "Sweep", "SweepError", "Tolerance",
+    "Vary", "answers", "apply", "apply_vary", "available", "by_value", "chunks", "cli", "columns", "compared",
+    "describe", "expand", "finished", "from_mapping", "grid_points", "head_to_head", "load", "metric_label",
+    "metric_rows", "num_text", "numeric_vary", "order_sentence", "parameter_names", "parse_key", "random_points",
+    "read_csv", "render_summary", "run_chunk", "run_limit", "run_one", "run_seed", "run_sweep", "scale_key",
+    "set_key", "shape_error", "shown", "spread", "study_figure", "study_rows", "study_table", "table_rows", "to_csv",
+    "tolerance", "validate_run", "within", "worst", "write_outputs", "write_parquet", "write_report",
 ]

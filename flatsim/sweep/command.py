@@ -13,8 +13,12 @@ from flatsim.sweep.summary import write_report
 
 
 def cli(args: argparse.Namespace) -> int:
-    """``python -m flatsim sweep SWEEP --out DIR [--workers N | --dask ADDRESS|local]``."""
-    sweep = load(args.sweep_file)
+    """``python -m flatsim sweep SWEEP --out DIR [--workers N | --dask ADDRESS|local] [--max-runs N]``.
+
+    Raises :class:`~flatsim.sweep.spec.SweepError` (exit 2) for a bad file or option and
+    :class:`flatsim.schema.ResourceError` (exit 3) for more runs or memory than the limits.
+    """
+    sweep = load(args.sweep_file, max_runs=getattr(args, "max_runs", None))
     try:
         outcome = run_sweep(sweep, Path(args.out), workers=args.workers, dask=args.dask,
                             chunk_size=args.chunk_size, max_chunks=args.max_chunks, progress=not args.no_progress)

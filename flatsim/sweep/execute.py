@@ -7,8 +7,11 @@ recorded (``status`` ``failed`` or ``diverged`` with its ``reason``); the sweep 
 
 from __future__ import annotations
 
+import asyncio
 import copy
 import math
+import os
+import threading
 import time
 import warnings
 from collections.abc import Generator, Iterable
@@ -142,13 +145,34 @@ def run_in_process(todo: list[Chunk], sweep: Sweep) -> Executor:
         yield chunk, run_chunk(chunk.runs, sweep.backend, sweep.diverged_above)
 
 
+#: s between a worker's checks that the sweep that started it is alive
+PARENT_POLL = 0.5
+
+
+def exit_with_parent(parent: int, poll: float = PARENT_POLL) -> None:
+    """Worker initializer: a daemon thread that ends this process when ``parent`` is gone.
+
+    A SIGKILLed sweep cannot stop its workers; without this they stay, blocked reading the
+    task pipe. The parent is gone when this process was re-parented (``os.getppid()``
+    changes): on POSIX a dead process's children are adopted by init or a subreaper.
+    """
+    def watch() -> None:
+        while os.getppid() == parent:
+            time.sleep(poll)
+        os._exit(3)
+
+    threading.Thread(target=watch, name="flatsim-exit-with-parent", daemon=True).start()
+
+
 def run_on_processes(todo: list[Chunk], sweep: Sweep, workers: int) -> Executor:
-    """Executor: the chunks on ``workers`` spawned local processes, as they finish."""
+    """Executor: the chunks on ``workers`` spawned local processes, as they finish (each
+    process ends by itself if the sweep is killed, see :func:`exit_with_parent`)."""
     import multiprocessing
     from concurrent.futures import ProcessPoolExecutor, as_completed
 
     ctx = multiprocessing.get_context("spawn")  # no fork of a process that may hold CasADi/BLAS threads
-    with ProcessPoolExecutor(max_workers=workers, mp_context=ctx) as pool:
+    with ProcessPoolExecutor(max_workers=workers, mp_context=ctx, initializer=exit_with_parent,
+                             initargs=(os.getpid(),)) as pool:
         futures = {pool.submit(run_chunk, c.runs, sweep.backend, sweep.diverged_above): c for c in todo}
         try:
             for fut in as_completed(futures):
@@ -157,10 +181,50 @@ def run_on_processes(todo: list[Chunk], sweep: Sweep, workers: int) -> Executor:
             pool.shutdown(wait=True, cancel_futures=True)
 
 
+#: s, default time to reach and identify a ``dask.distributed`` scheduler
+DASK_TIMEOUT = 30.0
+
+
+async def _identify(address: str, timeout: float) -> Any:
+    from distributed.comm import connect
+
+    comm = await connect(address, timeout=timeout)
+    try:
+        await comm.write({"op": "identity", "reply": True})
+        return await comm.read()
+    finally:
+        comm.abort()
+
+
+def check_scheduler(address: str, timeout: float = DASK_TIMEOUT) -> None:
+    """:class:`SweepError` (one line) unless a ``dask.distributed`` scheduler answers at ``address``
+    within ``timeout`` s.
+
+    Opens one connection and asks for the scheduler's identity under one wall-clock limit
+    (``asyncio.wait_for``), so a malformed address, an unknown scheme, TLS without a
+    configuration, a closed port, an HTTP server or a silent TCP peer each fail in time
+    with the cause named. Skipped when called from a running event loop.
+    """
+    try:
+        asyncio.get_running_loop()
+        return
+    except RuntimeError:
+        pass
+    try:
+        reply = asyncio.run(asyncio.wait_for(_identify(address, timeout), timeout))
+    except TimeoutError:
+        raise SweepError(f"--dask: no dask scheduler answered at {address} within {timeout:g} s") from None
+    except Exception as exc:  # noqa: BLE001 (any failure to reach it is the one-line message)
+        raise SweepError(f"--dask: cannot reach a scheduler at {address}: {_one_line(exc)}") from None
+    if not (isinstance(reply, dict) and reply.get("type") == "Scheduler"):
+        raise SweepError(f"--dask: {address} answered, but not as a dask scheduler ({_one_line(Exception(reply))})")
+
+
 def run_on_dask(todo: list[Chunk], sweep: Sweep, address: str, workers: int,
-                processes: bool) -> Executor:
+                processes: bool, timeout: float = DASK_TIMEOUT) -> Executor:
     """Executor: one task per chunk on a ``dask.distributed`` scheduler at ``address``, or on a
-    LocalCluster started and stopped here (``address = "local"``; ``processes`` or threads)."""
+    LocalCluster started and stopped here (``address = "local"``; ``processes`` or threads).
+    A scheduler that does not answer within ``timeout`` s is one line (:func:`check_scheduler`)."""
     try:
         from dask.distributed import Client, LocalCluster, as_completed
     except ImportError:
@@ -172,9 +236,10 @@ def run_on_dask(todo: list[Chunk], sweep: Sweep, address: str, workers: int,
                                dashboard_address=None, **where)
         client = Client(cluster)
     else:
+        check_scheduler(address, timeout)
         try:
-            client = Client(address, timeout=30)
-        except OSError as exc:
+            client = Client(address, timeout=timeout)
+        except Exception as exc:  # noqa: BLE001 (it answered a moment ago; whatever it is now, one line)
             raise SweepError(f"--dask: cannot reach the scheduler at {address}: {_one_line(exc)}") from None
     try:
         futures = {client.submit(run_chunk, c.runs, sweep.backend, sweep.diverged_above, pure=False,

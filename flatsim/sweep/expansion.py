@@ -2,18 +2,24 @@
 mappings, each validated as a scenario) -> fingerprinted chunks.
 
 Every value and seed is fixed here, before anything runs, so results do not depend on
-where or in which order the chunks run.
+where or in which order the chunks run. A chunk's fingerprint covers its runs, the
+backend, the divergence bound and the code (:func:`code_version`: ``flatsim.__version__``
+and a hash of the package's Python sources), so a resume after a code change recomputes
+every chunk instead of mixing rows of old and new code.
 """
 
 from __future__ import annotations
 
 import copy
+import functools
 import hashlib
 import itertools
 import json
 import math
 from collections.abc import Iterator
 from dataclasses import asdict, dataclass
+from importlib import resources
+from pathlib import Path
 from typing import Any, cast
 
 import numpy as np
@@ -42,9 +48,38 @@ def run_seed(root: int, study: int, point: int, repeat: int) -> int:
 
 def grid_points(study: Study) -> list[dict]:
     """Cartesian product of the study's values, first parameter outermost."""
+    return list(_grid(study))
+
+
+def _grid(study: Study) -> Iterator[dict]:
     names = [v.name for v in study.vary]
     values = [cast(tuple[Any, ...], v.values) for v in study.vary]  # a grid study has values (the parser checks)
-    return [dict(zip(names, combo, strict=True)) for combo in itertools.product(*values)]
+    return (dict(zip(names, combo, strict=True)) for combo in itertools.product(*values))
+
+
+def count_runs(study: Study) -> int:
+    """The number of runs of ``study`` (grid size or draws, times repeats), without expanding it."""
+    points = study.draws if study.draws is not None else math.prod(len(v.values or ()) for v in study.vary)
+    return points * study.repeats
+
+
+@functools.cache
+def code_version() -> str:
+    """``flatsim.__version__`` + a hash of every ``.py`` file of the ``flatsim`` package and of
+    the generated code (part of each chunk's fingerprint)."""
+    import flatsim
+
+    version = getattr(flatsim, "__version__", "unknown")  # unknown: a folder named flatsim/ shadows the package
+    digest = hashlib.sha256()
+    roots = [Path(str(resources.files("flatsim.sweep"))).parent]
+    try:
+        roots.append(Path(str(resources.files("flatsim._generated"))))
+    except (ModuleNotFoundError, TypeError):
+        pass
+    for root in roots:
+        for path in sorted(root.rglob("*.py")):
+            digest.update(f"{path.relative_to(root)}\0".encode() + path.read_bytes() + b"\0")
+    return f"{version}+{digest.hexdigest()[:16]}"
 
 
 def random_points(study: Study, root: int, index: int) -> list[dict]:
@@ -69,7 +104,7 @@ def random_points(study: Study, root: int, index: int) -> list[dict]:
 def study_runs(sweep: Sweep, index: int, study: Study, first: int) -> Iterator[Run]:
     """The runs of study ``index``, numbered from ``first``: base scenario, ``[base]``, the study's
     ``set``, its point, its seed keys, in that order (not yet validated as scenarios)."""
-    points = grid_points(study) if study.draws is None else random_points(study, sweep.seed, index)
+    points = _grid(study) if study.draws is None else iter(random_points(study, sweep.seed, index))
     where = f"sweep.studies[{index}]"
     for p, point in enumerate(points):
         for rep in range(study.repeats):
@@ -125,6 +160,6 @@ def chunks(sweep: Sweep, runs: list[Run], chunk_size: int | None = None) -> list
     for i in range(0, len(runs), size):
         specs = tuple(asdict(r) for r in runs[i : i + size])
         text = json.dumps({"format": FORMAT, "backend": sweep.backend, "diverged_above": sweep.diverged_above,
-                           "sweep": sweep.name, "runs": specs}, sort_keys=True)
+                           "sweep": sweep.name, "code": code_version(), "runs": specs}, sort_keys=True)
         out.append(Chunk(len(out), specs, hashlib.sha256(text.encode()).hexdigest()))
     return out

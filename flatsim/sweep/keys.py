@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import copy
+import math
 import re
 from typing import Any
 
@@ -105,7 +106,13 @@ def apply_vary(mapping: dict, vary: Vary, value: Any, where: str) -> None:
     try:
         for key, exponent in zip(vary.keys, vary.exponents, strict=True):
             if vary.op == "scale":
-                scale_key(mapping, key, float(value) ** exponent)
+                try:
+                    factor = float(value) ** exponent
+                except (OverflowError, ZeroDivisionError):
+                    factor = math.inf
+                if not math.isfinite(factor):
+                    raise SweepError(f"{value!r} ** {exponent} is not a finite scale factor")
+                scale_key(mapping, key, factor)
             elif vary.unit is not None:
                 set_key(mapping, key, [float(value) * u for u in vary.unit])
             else:

@@ -5,22 +5,56 @@ base scenario is a shipped scenario or a path relative to the sweep file. Every 
 raises :class:`~flatsim.sweep.spec.SweepError` with one line naming the field. Defaults
 are those of the dataclass fields.
 
+Before anything is expanded the number of runs is counted (grid sizes, draws, repeats) and
+checked against a limit (:func:`run_limit`: the caller's ``max_runs`` (``--max-runs``), else
+the file's, else ``FLATSIM_MAX_RUNS``, else :data:`DEFAULT_MAX_RUNS`), so that ``draws = 1e7``
+fails at once with one line instead of expanding for minutes.
 """
 
 from __future__ import annotations
 
-import re
-import tomllib
+import os
 from importlib import resources
+from importlib.abc import Traversable
 from pathlib import Path
 from typing import Any
 
 from flatsim import scenarios
-from flatsim.schema import Table, check, choose, default_of, show
+from flatsim.schema import (
+    ResourceError,
+    Table,
+    check,
+    check_name,
+    choose,
+    default_of,
+    name_from,
+    parse_toml,
+    read_toml,
+    show,
+)
 from flatsim.simulate import BACKENDS
-from flatsim.sweep.expansion import study_runs, validate_run
+from flatsim.sweep.expansion import count_runs, study_runs, validate_run
 from flatsim.sweep.keys import parse_key
 from flatsim.sweep.spec import DISTRIBUTIONS, METRICS, OPS, Criterion, Study, Sweep, SweepError, Vary
+
+#: runs a sweep may have unless its file (``max_runs``), the caller or ``FLATSIM_MAX_RUNS`` allows more
+DEFAULT_MAX_RUNS = 10_000
+RUNS_ENV = "FLATSIM_MAX_RUNS"
+#: the largest magnitude of a ``scale`` exponent (a bound that keeps ``value ** exponent`` finite)
+MAX_EXPONENT = 10.0
+
+
+def run_limit(max_runs: int | None = None) -> int:
+    """The run-count limit: ``max_runs`` if given, else ``FLATSIM_MAX_RUNS``, else :data:`DEFAULT_MAX_RUNS`."""
+    if max_runs is not None:
+        return int(max_runs)
+    text = os.environ.get(RUNS_ENV)
+    if text is None:
+        return DEFAULT_MAX_RUNS
+    try:
+        return int(check(int(text), "count", RUNS_ENV, SweepError))
+    except ValueError:
+        raise SweepError(f"{RUNS_ENV}: expected a whole number >= 1, got {show(text)}") from None
 
 
 def _metric(t: Table, key: str, default: str | None = None) -> str:
@@ -57,6 +91,8 @@ def _vary(data: Any, where: str, random: bool) -> Vary:
         (check(exponent, "number", f"{where}.exponent", SweepError),) * len(keys)
     if len(exponents) != len(keys):
         raise t.fail("exponent", f"expected one exponent per key ({len(keys)}), got {len(exponents)}")
+    if any(abs(e) > MAX_EXPONENT for e in exponents):
+        raise t.fail("exponent", f"magnitude must be <= {MAX_EXPONENT}, got {list(exponents)}")
     if op == "set" and "exponent" in t:
         raise t.fail("exponent", 'only with op = "scale"')
     unit = t.get("unit", "numlist", default_of(Vary, "unit"))
@@ -81,6 +117,9 @@ def _vary(data: Any, where: str, random: bool) -> Vary:
         raise t.fail("", "give values = [...]" + (" or range = [low, high]" if random else ""))
     if values is not None and (op == "scale" or unit is not None) and any(isinstance(v, str) for v in values):
         raise t.fail("values", f"{op} with {'unit' if unit else 'scale'} needs numbers")
+    if op == "scale" and (values is not None and any(v <= 0 for v in values) or low is not None and low <= 0):
+        given = list(values) if values is not None else [low, high]
+        raise t.fail("values" if values is not None else "range", f"scale factors must be > 0, got {show(given)}")
     name = t.get("name", "str", keys[0])
     nominal = t.get("nominal", "number", 1.0 if op == "scale" else default_of(Vary, "nominal"))
     label = t.get("label", "str", name)
@@ -90,9 +129,7 @@ def _vary(data: Any, where: str, random: bool) -> Vary:
 
 def _study(data: Any, where: str, default_criteria: tuple[Criterion, ...]) -> Study:
     t = Table(data, where, SweepError)
-    name = t.get("name", "str", required=True)
-    if not re.fullmatch(r"[A-Za-z0-9_-]+", name):
-        raise t.fail("name", f"use letters, digits, '-' and '_' only, got {name!r}")
+    name = check_name(t.get("name", "any", required=True), f"{where}.name", SweepError)
     draws = t.get("draws", "count", default_of(Study, "draws"))
     raw = t.get("vary", "any", required=True)
     if not isinstance(raw, list) or not raw:
@@ -116,35 +153,55 @@ def _study(data: Any, where: str, default_criteria: tuple[Criterion, ...]) -> St
     return study
 
 
+def shipped_folder() -> Traversable:
+    """``flatsim/sweeps/``, found from :mod:`flatsim.sweep` (a regular package).
+
+    Not from ``resources.files("flatsim")``: with an editable install, a folder named
+    ``flatsim/`` in the working directory shadows the package as a namespace package, whose
+    ``MultiplexedPath`` neither holds the sweeps nor takes ``joinpath(a, b)``.
+    """
+    return resources.files("flatsim.sweep").joinpath("..").joinpath("sweeps")
+
+
 def available() -> list[str]:
     """Names of the sweeps shipped with the package."""
-    folder = resources.files("flatsim").joinpath("sweeps")
+    folder = shipped_folder()
     return sorted(p.name[:-5] for p in folder.iterdir() if p.name.endswith(".toml")) if folder.is_dir() else []
 
 
-def load(name_or_path: str | Path) -> Sweep:
+def load(name_or_path: str | Path, max_runs: int | None = None) -> Sweep:
     """Load a shipped sweep by name (``flatsim/sweeps/NAME.toml``), or a sweep file by path.
+
+    ``max_runs`` sets the run-count limit (``--max-runs``; it overrides the file's own
+    ``max_runs``, see :func:`run_limit`). A path must be a regular UTF-8 file of at most 1 MiB.
 
     Raises
     ------
     SweepError
         Unknown name, unreadable file, invalid TOML, or any invalid field (one line).
+    flatsim.schema.ResourceError
+        More runs than the limit, or a run needing more memory than the limit.
     """
     key = str(name_or_path)
-    shipped = resources.files("flatsim").joinpath("sweeps", f"{key}.toml")
     folder: Path | None
-    if "/" not in key and not key.endswith(".toml") and shipped.is_file():
-        text, source, folder = shipped.read_text(), key, None
+    shipped = shipped_folder().joinpath(f"{key}.toml") if check_name_ok(key) else None
+    if shipped is not None and shipped.is_file():
+        data, source, folder = parse_toml(shipped.read_text(encoding="utf-8"), key, SweepError), key, None
     else:
         path = Path(key)
-        if not path.is_file():
-            raise SweepError(f"sweep: no sweep file {key!r} (shipped: {', '.join(available())}; or a .toml path)")
-        text, source, folder = path.read_text(), str(path), path.parent
+        if path.suffix != ".toml" and not path.exists():
+            raise SweepError(f"sweep: no sweep file {show(key)} (shipped: {', '.join(available())}; or a .toml path)")
+        data, source, folder = read_toml(path, SweepError), str(path), path.parent
+    return from_mapping(data, source=source, folder=folder, max_runs=max_runs)
+
+
+def check_name_ok(key: str) -> bool:
+    """Whether ``key`` could be a shipped sweep's name (a safe name, see :func:`flatsim.schema.check_name`)."""
     try:
-        data = tomllib.loads(text)
-    except tomllib.TOMLDecodeError as exc:
-        raise SweepError(f"{source}: invalid TOML: {exc}") from None
-    return from_mapping(data, source=source, folder=folder)
+        check_name(key, "sweep")
+    except ValueError:
+        return False
+    return True
 
 
 def _scenario_mapping(name: str, folder: Path | None) -> dict[str, Any]:
@@ -152,23 +209,26 @@ def _scenario_mapping(name: str, folder: Path | None) -> dict[str, Any]:
     if name in scenarios.available():
         return scenarios.shipped_mapping(name)
     path = Path(name) if folder is None or Path(name).is_absolute() else folder / name
-    if not path.is_file():
-        raise SweepError(f"sweep.scenario: no scenario {name!r} (shipped: {', '.join(scenarios.available())}; "
+    if not path.exists():
+        raise SweepError(f"sweep.scenario: no scenario {show(name)} (shipped: {', '.join(scenarios.available())}; "
                          "or a .toml path relative to the sweep file)")
     try:
-        return tomllib.loads(path.read_text())
-    except tomllib.TOMLDecodeError as exc:
-        raise SweepError(f"sweep.scenario: {path}: invalid TOML: {exc}") from None
+        return read_toml(path, SweepError)
+    except SweepError as exc:
+        raise SweepError(f"sweep.scenario: {exc}") from None
 
 
-def from_mapping(data: dict[str, Any], source: str = "<mapping>", folder: Path | None = None) -> Sweep:
+def from_mapping(data: dict[str, Any], source: str = "<mapping>", folder: Path | None = None,
+                 max_runs: int | None = None) -> Sweep:
     """Validate a sweep mapping (the parsed TOML) into a :class:`Sweep`.
 
-    The first run of every study is also validated as a scenario here, so that a wrong
-    key fails now; :func:`~flatsim.sweep.expansion.expand` validates every run.
+    The runs are counted against :func:`run_limit` (``max_runs``, else the mapping's own
+    ``max_runs`` key) before any is expanded; the first run of every study is then
+    validated as a scenario, so that a wrong key fails now;
+    :func:`~flatsim.sweep.expansion.expand` validates every run.
     """
     top = Table(data, "sweep", SweepError)
-    name = top.get("name", "str", Path(source).stem)
+    name = check_name(top.get("name", "any", name_from(source, "sweep")), "sweep.name", SweepError)
     scenario = top.get("scenario", "str", required=True)
     mapping = _scenario_mapping(scenario, folder)
     controllers = top.get("controllers", "strlist", default_of(Sweep, "controllers"))
@@ -184,6 +244,13 @@ def from_mapping(data: dict[str, Any], source: str = "<mapping>", folder: Path |
     names = [s.name for s in studies]
     if len(set(names)) != len(names):
         raise top.fail("studies", f"study names must differ, got {names}")
+    in_file = top.get("max_runs", "count")
+    limit = run_limit(max_runs if max_runs is not None else in_file)
+    total = sum(count_runs(s) for s in studies)
+    if total > limit:
+        counts = ", ".join(f"{s.name}: {count_runs(s)}" for s in studies)
+        raise ResourceError(f"sweep: {total} runs ({counts}) exceed the limit of {limit} (raise it with "
+                            "max_runs in the sweep file, --max-runs or FLATSIM_MAX_RUNS)")
     sweep = Sweep(
         name=name, source=source, scenario=scenario, scenario_mapping=mapping, studies=studies,
         controllers=controllers, base=top.get("base", "table", default_of(Sweep, "base")),

@@ -5,13 +5,14 @@
 from __future__ import annotations
 
 import json
+import sys
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import cast
 
 from flatsim.io import write_json
-from flatsim.sweep.execute import Executor, run_in_process, run_on_dask, run_on_processes
+from flatsim.sweep.execute import DASK_TIMEOUT, Executor, run_in_process, run_on_dask, run_on_processes
 from flatsim.sweep.expansion import Chunk, chunks, expand
 from flatsim.sweep.progress import Progress
 from flatsim.sweep.spec import FORMAT, Sweep, SweepError
@@ -53,7 +54,7 @@ class Outcome:
 
 def run_sweep(sweep: Sweep, out: Path, workers: int = 0, dask: str | None = None, chunk_size: int | None = None,
               max_chunks: int | None = None, progress: bool = True, stream=None,
-              dask_processes: bool = True) -> Outcome:
+              dask_processes: bool = True, dask_timeout: float = DASK_TIMEOUT) -> Outcome:
     """Run (or resume) ``sweep`` into ``out`` and write its table, figures and summary.
 
     Parameters
@@ -74,6 +75,11 @@ def run_sweep(sweep: Sweep, out: Path, workers: int = 0, dask: str | None = None
         Stop after this many newly computed chunks (the rest on a later call).
     dask_processes : bool
         With ``dask="local"``: worker processes (True) or threads of this process.
+    progress : bool
+        Print the plan (runs, chunks, how many were done before) to ``stream`` (default
+        stderr) before starting, and a progress bar while running when ``stream`` is a terminal.
+    dask_timeout : float
+        s to reach and identify the scheduler at ``dask`` (one-line error past it).
 
     Returns
     -------
@@ -98,10 +104,15 @@ def run_sweep(sweep: Sweep, out: Path, workers: int = 0, dask: str | None = None
     resumed = len(plan) - len(todo)
     if max_chunks is not None:
         todo = todo[:max_chunks]
-    bar = Progress(len(runs), sum(len(c.runs) for c in plan if stored[c.index] is not None), stream, progress)
+    done_runs = sum(len(c.runs) for c in plan if stored[c.index] is not None)
+    if progress:
+        where = "dask " + dask if dask else (f"{workers} worker processes" if workers else "in process")
+        print(f"{sweep.name}: {len(runs)} runs in {len(plan)} chunks, {resumed} chunks ({done_runs} runs) done before; "
+              f"running {len(todo)} chunks {where}", file=stream if stream is not None else sys.stderr, flush=True)
+    bar = Progress(len(runs), done_runs, stream, progress)
     results: Executor
     if dask is not None:
-        results = run_on_dask(todo, sweep, dask, workers, dask_processes)
+        results = run_on_dask(todo, sweep, dask, workers, dask_processes, dask_timeout)
     elif workers:
         results = run_on_processes(todo, sweep, workers)
     else:
