@@ -8,7 +8,6 @@ user's file. Every problem raises :class:`ScenarioError` with one line naming th
 from __future__ import annotations
 
 import math
-import re
 from importlib import resources
 from pathlib import Path
 from typing import Any
@@ -35,12 +34,12 @@ from flatsim.scenarios.types import (
 )
 from flatsim.schema import (
     MAX_MAGNITUDE,
-    MAX_NAME,
     Table,
     check,
     check_name,
     default_of,
     is_number,
+    name_from,
     parse_toml,
     read_toml,
     show,
@@ -87,12 +86,6 @@ def _read(name_or_path: str | Path) -> tuple[dict[str, Any], str]:
         raise ScenarioError(f"scenario: unknown scenario {show(key)} (shipped: {', '.join(available())}; "
                             "or a .toml path)")
     return read_toml(path, ScenarioError), str(path)
-
-
-def default_name(source: str) -> str:
-    """The name of a scenario that gives none: its file's stem, made a safe name."""
-    stem = re.sub(r"[^A-Za-z0-9_.-]", "_", Path(source).stem).lstrip(".")[:MAX_NAME]
-    return stem or "scenario"
 
 
 def _gains(t: Table, key: str, names: tuple[str, ...], required: bool) -> dict[str, float]:
@@ -179,7 +172,7 @@ def _count_followers(top: Table) -> int:
 def from_mapping(data: dict[str, Any], source: str = "<mapping>") -> Scenario:
     """Validate a scenario mapping (the parsed TOML) into a :class:`Scenario`."""
     top = Table(data, "scenario", ScenarioError)
-    name = check_name(top.get("name", "any", default=default_name(source)), "scenario.name", ScenarioError)
+    name = check_name(top.get("name", "any", default=name_from(source)), "scenario.name", ScenarioError)
     duration = top.get("duration", "positive", required=True)
     dt = top.get("dt", "positive", default=DEFAULT_DT)
     if dt > duration:
