@@ -5,11 +5,13 @@ from __future__ import annotations
 
 import copy
 import dataclasses
+import tomllib
 
 import pytest
 
 from flatsim import planning, scenarios, thesis, torque_control
 from flatsim.scenarios import ScenarioError, TorqueLevel, from_mapping, shipped_mapping
+from flatsim.schema import ResourceError
 
 
 @pytest.mark.parametrize("name", ["thesis", "thesis-corrected"])
@@ -128,3 +130,136 @@ def test_public_names_are_reexported():
     assert set(scenarios.__all__) <= set(dir(scenarios))
     hints = {f.name: f.type for f in dataclasses.fields(scenarios.Scenario)}
     assert hints["torque_level"] == "TorqueLevel | None"
+
+
+# ----------------------------------------------------------------------------- inputs that must not break (issue 15)
+
+
+def _formation(**table):
+    def edit(m):
+        m.pop("followers")
+        m["formation"] = {"n_followers": 2, **table}
+    return edit
+
+
+@pytest.mark.parametrize(
+    ("edit", "message"),
+    [
+        (lambda m: m.__setitem__("duration", 1e308), "scenario.duration: magnitude must be <= 1e+09"),
+        (lambda m: m.__setitem__("record_dt", 10**400), "scenario.record_dt: magnitude must be <= 1e+09"),
+        (lambda m: m.__setitem__("record_dt", 20.0), "scenario.record_dt: must not exceed duration (15.0), got 20.0"),
+        (lambda m: m.__setitem__("record_dt", 0.0015), "scenario.record_dt: must be a whole multiple of dt (0.001)"),
+        (lambda m: m.update(duration=1.0, dt=0.3), "scenario.dt: must divide duration (1.0) into whole steps, got 0.3"),
+        (lambda m: m.__setitem__("torque_level", {"poles": [-1e308, -1.0, -2.0]}),
+         "scenario.torque_level.poles: expected 3 negative real poles of magnitude <= 1e+09"),
+        (lambda m: m.__setitem__("torque_level", {"dt": 0.007}),
+         "scenario.torque_level.dt: must divide duration (15.0) into whole steps"),
+        (_formation(topology=[0.5, 0]), "scenario.formation.topology[0]: expected a whole number >= 0, got 0.5"),
+        (_formation(topology=[0]), "scenario.formation.topology: expected a name or 2 parent indices, got 1"),
+        (_formation(topology="x" * 10**5), "scenario.formation.topology: unknown topology (or a list of parents) 'xxx"),
+        (_formation(shape=[[0, 1], [0, "a"]]), "scenario.formation.shape[1][1]: expected a finite number, got 'a'"),
+        (_formation(n_followers=2.5), "scenario.formation.n_followers: expected a whole number >= 1, got 2.5"),
+        (lambda m: m["followers"][0].__setitem__("name", "a/../../../escaped"),
+         "scenario.followers[0].name: use letters, digits"),
+        (lambda m: m["followers"][0].__setitem__("name", "n" * 300),
+         "scenario.followers[0].name: at most 64 characters"),
+        (lambda m: m["followers"][1].__setitem__("name", "a\x00b"), "scenario.followers[1].name: use letters, digits"),
+        (lambda m: m.__setitem__("name", "../../../ESCAPED"), "scenario.name: use letters, digits"),
+        (lambda m: m["followers"][1].__setitem__("name", "follower1"),
+         "scenario.followers[1].name: duplicate robot name 'follower1'"),
+        (lambda m: m["params"].__setitem__("m", 1e300), "scenario.params.m: magnitude must be <= 1e+09"),
+    ],
+)
+def test_hostile_values_are_one_line_naming_the_field(edit, message):
+    m = shipped_mapping("thesis")
+    edit(m)
+    with pytest.raises(ScenarioError) as info:
+        from_mapping(m)
+    text = str(info.value)
+    assert text.startswith(message) and "\n" not in text and len(text) < 400, text
+
+
+@pytest.mark.parametrize(
+    ("edit", "cause"),
+    [
+        (lambda m: m.__setitem__("dt", 1e-12), "1.5e+13 steps (duration / dt)"),
+        (lambda m: m.update(duration=1e6), "1e+09 steps (duration / dt)"),
+        (_formation(n_followers=1e18), "x 1000000000000000001 robots"),
+    ],
+)
+def test_runs_beyond_the_memory_limit_fail_before_allocating(edit, cause, monkeypatch):
+    """The estimate is a lower bound of what is needed too: 1.5e13 steps of 8-byte half-step times alone
+    are 240 TB, 1e18 robots' first recorded state 80 EB; both far above any limit."""
+    monkeypatch.setenv("FLATSIM_MAX_MEMORY_GB", "1000")
+    m = shipped_mapping("thesis")
+    edit(m)
+    with pytest.raises(ResourceError) as info:
+        from_mapping(m)
+    assert str(info.value).startswith("scenario: ") and cause in str(info.value)
+    assert "more than the limit of 1e+03 GB" in str(info.value)
+
+
+def test_the_memory_limit_is_overridden_by_the_scenario(monkeypatch):
+    monkeypatch.setenv("FLATSIM_MAX_MEMORY_GB", "0.001")  # 1 MB: nothing fits
+    m = shipped_mapping("thesis")
+    with pytest.raises(ResourceError, match="more than the limit of 0.001 GB"):
+        from_mapping(copy.deepcopy(m))
+    m["max_memory_gb"] = 100.0
+    assert from_mapping(m).max_memory_gb == 100.0
+
+
+def test_the_estimate_grows_with_steps_robots_and_samples():
+    """Twice the steps at most doubles the size-dependent part; recording every 10th step shrinks it."""
+    from flatsim.scenarios.resources import BASE_BYTES, estimate_bytes
+
+    base = estimate_bytes(15.0, 1e-3, 1, 2, 4) - BASE_BYTES
+    assert estimate_bytes(15.0, 5e-4, 1, 2, 4) - BASE_BYTES == pytest.approx(2 * base, rel=1e-3)
+    assert estimate_bytes(15.0, 1e-3, 10, 2, 4) - BASE_BYTES < base / 2
+    assert estimate_bytes(15.0, 1e-3, 1, 5, 4) > estimate_bytes(15.0, 1e-3, 1, 2, 4)
+
+
+def test_a_shipped_scenario_loads_from_a_file_too(tmp_path):
+    from importlib import resources
+
+    path = tmp_path / "mine.toml"
+    path.write_text(resources.files("flatsim.scenarios").joinpath("thesis.toml").read_text())
+    assert scenarios.load(path) == scenarios.load("thesis")  # ``source`` differs and is not compared
+    assert scenarios.load(path).source == str(path)
+
+
+# ----------------------------------------------------------------------------- to_toml / dump
+
+
+def _round_trip(sc):
+    text = sc.to_toml()
+    assert text == scenarios.dump(sc)
+    return from_mapping(tomllib.loads(text), source="dumped")
+
+
+@pytest.mark.parametrize("name", ["thesis", "thesis-corrected"])
+def test_shipped_scenarios_survive_to_toml(name, tmp_path):
+    sc = scenarios.load(name)
+    assert _round_trip(sc) == sc
+    (tmp_path / "s.toml").write_text(sc.to_toml())
+    assert scenarios.load(tmp_path / "s.toml") == sc
+
+
+@pytest.mark.parametrize(
+    "build",
+    [
+        lambda: scenarios.formation(5, "wedge"),
+        lambda: scenarios.formation(4, "grid", topology="chain", controller=["pid", "flatness"], follow="reference",
+                                    record_dt=0.01, duration=3.0),
+        lambda: scenarios.formation(3, [[-0.5, 0.5], [-0.5, -0.5], [-1.0, 0.0]], topology=[0, 0, 1],
+                                    plant="torque", perturbations={"disturbance": {"kind": "sinusoid",
+                                                                                   "amplitude": [0.01, -0.01],
+                                                                                   "frequency": 1.5},
+                                                                   "noise": {"pose": [0.001, 0.0, 0.0]},
+                                                                   "mismatch": {"m": 1.2}, "torque_limit": 0.5,
+                                                                   "seed": 12, "leader_delay": 0.05}),
+    ],
+)
+def test_formation_teams_survive_to_toml(build):
+    sc = build()
+    back = _round_trip(sc)
+    assert back == sc and back.followers == sc.followers and back.perturbations == sc.perturbations

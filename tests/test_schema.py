@@ -3,11 +3,28 @@
 from __future__ import annotations
 
 import math
+import os
 from dataclasses import dataclass, field
 
 import pytest
 
-from flatsim.schema import Table, check, choose, default_of
+from flatsim.schema import (
+    MAX_DEPTH,
+    MAX_FILE_BYTES,
+    ResourceError,
+    Table,
+    available_memory,
+    check,
+    check_memory,
+    check_name,
+    choose,
+    default_of,
+    depth,
+    memory_limit,
+    name_from,
+    parse_toml,
+    read_toml,
+)
 
 
 class MyError(ValueError):
@@ -79,3 +96,79 @@ def test_default_of_reads_the_dataclass_field():
     assert default_of(D, "b") == 0.5 and default_of(D, "c") == [1]
     with pytest.raises(AssertionError):
         default_of(D, "a")
+
+
+# ----------------------------------------------------------------------------- inputs that must not break (issue 15)
+
+
+@pytest.mark.parametrize(
+    ("value", "kind", "message"),
+    [
+        (1e308, "number", "f: magnitude must be <= 1e+09, got 1e+308"),
+        (10**400, "positive", "f: magnitude must be <= 1e+09, got 1000000000"),  # no OverflowError
+        (2**63, "int", "f: magnitude must be <= 9.22337e+18, got 9223372036854775808"),
+        ([1.0, 1e300], "scalars", "f[1]: magnitude must be <= 1e+09, got 1e+300"),
+    ],
+)
+def test_numbers_are_bounded(value, kind, message):
+    with pytest.raises(MyError) as info:
+        check(value, kind, "f", MyError)
+    assert str(info.value).startswith(message) and "\n" not in str(info.value)
+    assert check(1e9, "number", "f") == 1e9 and check(2**63 - 1, "int", "f") == 2**63 - 1  # the bounds themselves
+
+
+@pytest.mark.parametrize("name", ["a/../../../escaped", "../x", ".hidden", "", "a\x00b", "x" * 65, "a b", "é", 3])
+def test_unsafe_names_are_rejected(name):
+    with pytest.raises(MyError) as info:
+        check_name(name, "robot.name", MyError)
+    assert str(info.value).startswith("robot.name: ") and "\n" not in str(info.value)
+
+
+def test_safe_names_pass_and_file_stems_are_made_safe():
+    for name in ("follower1", "a.b-c_D", "x" * 64, "9"):
+        assert check_name(name, "n") == name
+    assert name_from("dir/my scenario.toml") == "my_scenario" and name_from("/x/..toml") == "scenario"
+    assert name_from("/x/" + "é" * 100 + ".toml") == "_" * 64
+
+
+def test_read_toml_refuses_devices_fifos_folders_big_and_non_utf8_files(tmp_path):
+    for path in ("/dev/zero", str(tmp_path)):
+        with pytest.raises(MyError, match=f"^{path}: not a regular file$"):
+            read_toml(path, MyError)
+    fifo = tmp_path / "fifo.toml"
+    os.mkfifo(fifo)  # nobody writes: a blocking open or read would hang the test
+    with pytest.raises(MyError, match="fifo.toml: not a regular file$"):
+        read_toml(fifo, MyError)
+    big = tmp_path / "big.toml"
+    big.write_text("# " + "x" * MAX_FILE_BYTES + "\n")
+    with pytest.raises(MyError, match=f"big.toml: larger than {MAX_FILE_BYTES} bytes"):
+        read_toml(big, MyError)
+    latin = tmp_path / "latin.toml"
+    latin.write_bytes('name = "Müller"\n'.encode("latin-1"))
+    with pytest.raises(MyError, match=r"latin.toml: not UTF-8 text \(byte 9: b'\\xfc'\)$"):
+        read_toml(latin, MyError)
+    with pytest.raises(MyError, match="missing.toml: cannot read: No such file or directory$"):
+        read_toml(tmp_path / "missing.toml", MyError)
+
+
+@pytest.mark.parametrize("levels", [MAX_DEPTH + 1, 330, 1000])
+def test_deep_nesting_is_one_line_naming_the_file(levels):
+    text = "x = " + "[" * levels + "]" * levels + "\n"
+    with pytest.raises(MyError) as info:
+        parse_toml(text, "deep.toml", MyError)
+    assert str(info.value) == f"deep.toml: nested deeper than {MAX_DEPTH} tables or arrays"
+    assert depth({"a": [[1]]}) == 3 and parse_toml("x = " + "[" * 5 + "]" * 5, "ok", MyError)
+
+
+def test_memory_limit_from_the_environment_and_the_override(monkeypatch):
+    monkeypatch.setenv("FLATSIM_MAX_MEMORY_GB", "2")
+    assert memory_limit() == 2e9 and memory_limit(override_gb=5.0) == 5e9
+    with pytest.raises(ResourceError, match=r"^x would need about 3 GB, more than the limit of 2 GB"):
+        check_memory(3e9, "x")
+    check_memory(1.9e9, "x")
+    monkeypatch.setenv("FLATSIM_MAX_MEMORY_GB", "-1")
+    with pytest.raises(ValueError, match="^FLATSIM_MAX_MEMORY_GB: expected a number of GB > 0, got '-1'$"):
+        memory_limit()
+    monkeypatch.delenv("FLATSIM_MAX_MEMORY_GB")
+    assert memory_limit() == available_memory() / 2
+    assert not issubclass(ResourceError, ValueError)  # the CLI's exit 3, not bad input's 2

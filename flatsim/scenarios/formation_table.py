@@ -56,15 +56,15 @@ def expand_formation(f: Table, leader_start: tuple[float, float, float]) -> list
     par = _parents(f, topology, n)
     if l_phi is not None:
         lp = np.array(_pairs(f, "l_phi", l_phi, n, "pairs [l, phi]"))
+    elif isinstance(shape, str):
+        choose(shape, fm.SHAPES, f"{f.where}.shape", "shape (or an explicit list)", ScenarioError)
     else:
-        if isinstance(shape, str):
-            choose(shape, fm.SHAPES, f"{f.where}.shape", "shape (or an explicit list)", ScenarioError)
+        explicit = np.array(_pairs(f, "shape", shape, n, "body-frame offsets [forward, left]"))
     try:
         if l_phi is not None:
             offsets = fm.l_phi_to_offsets(lp, par)
         else:
-            offsets = (fm.shape_offsets(shape, n, spacing) if isinstance(shape, str)
-                       else np.array(_pairs(f, "shape", shape, n, "body-frame offsets [forward, left]")))
+            offsets = fm.shape_offsets(shape, n, spacing) if isinstance(shape, str) else explicit
             lp = fm.offsets_to_l_phi(offsets, par)
     except ValueError as exc:
         raise ScenarioError(f"{f.where}.{exc}") from None
