@@ -263,3 +263,17 @@ def test_formation_teams_survive_to_toml(build):
     sc = build()
     back = _round_trip(sc)
     assert back == sc and back.followers == sc.followers and back.perturbations == sc.perturbations
+
+
+def test_the_examples_of_docs_scenarios_md_load_as_pasted():
+    from pathlib import Path
+
+    from flatsim import sweep
+
+    text = (Path(__file__).resolve().parents[1] / "docs" / "SCENARIOS.md").read_text()
+    blocks = [b.split("```", 1)[0] for b in text.split("```toml\n")[1:]]
+    assert len(blocks) == 2
+    sc = from_mapping(tomllib.loads(blocks[0]), source="wedge.toml")
+    assert sc.name == "wedge" and len(sc.followers) == 4 and {f.parent for f in sc.followers} == {"leader"}
+    sw = sweep.from_mapping(tomllib.loads(blocks[1]), source="eps.toml")
+    assert len(sweep.expand(sw)) == 2

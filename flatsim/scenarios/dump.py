@@ -67,7 +67,7 @@ def _perturbations(p: Perturbations) -> list[str]:
 
 
 def _leader(leader: Leader) -> list[str]:
-    items = [("start", leader.start), ("goal", leader.goal), ("planner", leader.planner),
+    items: list[tuple[str, Any]] = [("start", leader.start), ("goal", leader.goal), ("planner", leader.planner),
              ("controller", leader.controller), ("plan_start", leader.plan_start)]
     if leader.flatness:
         items.append(("flatness", leader.flatness))

@@ -28,7 +28,7 @@ class Progress:
         self._tqdm: Any = None
         if self.enabled:
             try:
-                from tqdm import tqdm
+                from tqdm import tqdm  # type: ignore[import-untyped, import-not-found, unused-ignore]  # no stubs
             except ImportError:
                 tqdm = None
             if tqdm is not None:
