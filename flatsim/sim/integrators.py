@@ -1,8 +1,10 @@
 """Integrating a :class:`~flatsim.sim.closed_loop.ClosedLoop` over its horizon with RK4.
 
 Two backends run the same laws and the same RK4 (:mod:`flatsim.integrate`): NumPy (the
-reference, stepping in Python) and CasADi (``mapaccum`` blocks of the step, compiled to C
-when a compiler is found). Both record every ``every``-th step into a :class:`Recording`.
+reference, stepping in Python) and CasADi. With a C compiler CasADi's path is the fused
+per-robot kernel of :mod:`flatsim.sim.kernel` (every core); without one (or with
+``compiled=False``) it is ``mapaccum`` blocks of the team's step in CasADi's virtual machine
+(:func:`integrate_mapaccum`). All record every ``every``-th step into a :class:`Recording`.
 """
 
 from __future__ import annotations
@@ -16,6 +18,7 @@ from flatsim.integrate import casadi_blocks, casadi_rk4_step, rk4_stages
 from flatsim.sim.casadi_graph import casadi_rate
 from flatsim.sim.closed_loop import ClosedLoop, numpy_rate
 from flatsim.sim.exogenous import Exogenous
+from flatsim.sim.kernel import integrate_kernel, kernel_for
 from flatsim.sim.layout import AUX, STATE
 
 if TYPE_CHECKING:
@@ -69,7 +72,22 @@ def integrate_numpy(loop: ClosedLoop, X0: FloatArray, plan_jets: FloatArray, nom
 
 def integrate_casadi(loop: ClosedLoop, X0: FloatArray, plan_jets: FloatArray, nominal: FloatArray,
                      compiled: bool | None, delayed: FloatArray | None = None, every: int | None = None) -> Recording:
-    """Run the horizon in calls of about :data:`CHUNK` steps, recording every ``every``-th.
+    """The compiled backend: the fused kernel when C can be compiled (``compiled`` True or
+    None), else :func:`integrate_mapaccum` (CasADi's virtual machine, or its error when
+    ``compiled=True`` finds no compiler)."""
+    kernel = None if compiled is False or cc.compiler() is None else kernel_for(loop)
+    if kernel is None:
+        return integrate_mapaccum(loop, X0, plan_jets, nominal, compiled, delayed, every)
+    rec = Recording(loop.n_steps, every or loop.record_every, loop.team.n)
+    integrate_kernel(kernel, loop, X0, plan_jets, nominal, rec.X, rec.aux, rec.steps, delayed)
+    return rec
+
+
+def integrate_mapaccum(loop: ClosedLoop, X0: FloatArray, plan_jets: FloatArray, nominal: FloatArray,
+                       compiled: bool | None, delayed: FloatArray | None = None, every: int | None = None
+                       ) -> Recording:
+    """Run the horizon in calls of about :data:`CHUNK` steps of the team's ``mapaccum``
+    block (compiled to C with ``compiled``), recording every ``every``-th.
 
     Inputs and outputs go through CasADi buffers: a NumPy ``(n, k)`` C-ordered array is
     CasADi's ``(k, n)`` column-major matrix, so nothing is converted element by element.

@@ -1,0 +1,421 @@
+"""The fused per-robot RK4 kernel: one compiled C step per robot, robots spread over the cores.
+
+Each robot's whole RK4 step (the four stages unrolled, :func:`flatsim.integrate.rk4_stages`
+over CasADi SX) is one SX Function built from :func:`flatsim.sim.closed_loop.robot_rates`, so
+the kernel carries whatever control laws and plant are current; :func:`casadi.cse` shares the
+trig and the generated model maps between the laws and the plant. CasADi generates its C, a
+small driver (:data:`DRIVER`) runs a tree-level group of robots over many steps, one robot
+per OpenMP iteration (a thread owns a robot for a whole chunk of steps, its state in
+registers), and the system compiler builds both into one cached shared library loaded with
+:mod:`ctypes`; NumPy buffers are passed as pointers, nothing is converted element by element.
+
+Order of work per chunk of steps: the leaders' groups first (they depend on no one), writing
+their broadcast at each RK4 stage of each step; then each tree level's followers, reading their
+parent's stage broadcasts (the child's stage ``i`` takes the parent's stage-``i`` broadcast, as
+in :func:`flatsim.sim.closed_loop.closed_loop_rate`). Robots of a group are independent, so the
+result does not depend on the number of threads (bit for bit).
+
+Threads: ``FLATSIM_THREADS`` or ``os.cpu_count()``.
+"""
+
+from __future__ import annotations
+
+import ctypes
+import functools
+import hashlib
+import os
+import subprocess
+import tempfile
+from collections.abc import Callable
+from dataclasses import dataclass
+from pathlib import Path
+from typing import TYPE_CHECKING, Any
+
+import numpy as np
+
+from flatsim import compiled
+from flatsim.backend import CasadiBackend, CasadiExpr
+from flatsim.integrate import rk4_stages
+from flatsim.sim.closed_loop import ClosedLoop, robot_rates
+from flatsim.sim.exogenous import NOISE_BLOCK, Exogenous
+from flatsim.sim.layout import AUX, BC, EXO, NOMINAL, STATE, P
+from flatsim.sim.plant import Plant
+from flatsim.sim.references import follower_reference
+
+if TYPE_CHECKING:
+    import casadi as ca
+
+    from flatsim.model import FloatArray
+
+#: environment variable that sets the kernel's thread count (default ``os.cpu_count()``)
+THREADS_ENV = "FLATSIM_THREADS"
+#: compiler flags; ``-fopenmp`` is dropped (one thread) when the compiler lacks OpenMP
+FLAGS = ("-O3", "-fPIC", "-shared", "-fno-math-errno")
+OPENMP = ("-fopenmp",)
+#: bytes of per-chunk buffers (stage broadcasts, exogenous columns) the chunk length aims at
+CHUNK_BYTES = 64 * 2**20
+#: most steps per chunk (a multiple of the noise block, so random draws are made once)
+MAX_CHUNK = 8 * NOISE_BLOCK
+#: stage -> index of the half-step input it takes (t, t + h/2, t + h/2, t + h)
+STAGE_HALF = (0, 1, 1, 2)
+#: the four per-robot step kinds, ``(is_follower, has_children)``
+KINDS = ((False, True), (False, False), (True, True), (True, False))
+
+
+def threads() -> int:
+    """Threads the kernel uses: ``$FLATSIM_THREADS`` or ``os.cpu_count()``.
+
+    Raises ``ValueError`` naming the variable if it is set to anything but a positive integer.
+    """
+    text = os.environ.get(THREADS_ENV, "").strip()
+    if not text:
+        return os.cpu_count() or 1
+    if not text.isdigit() or int(text) < 1:
+        raise ValueError(f"{THREADS_ENV}: expected a positive integer, got {text!r}")
+    return int(text)
+
+
+def _name(kind: tuple[bool, bool]) -> str:
+    return f"flatsim_step_{'follower' if kind[0] else 'leader'}_{'parent' if kind[1] else 'leaf'}"
+
+
+def robot_step(loop: ClosedLoop, is_follower: bool, has_children: bool) -> ca.Function:
+    """One robot's whole RK4 step as an SX Function (eqs 28-30 references, eq 38 or 68 law, eq 9
+    or eqs 20-24 plant, all through :func:`robot_rates`).
+
+    Inputs: ``x`` (:data:`STATE`); the stage sources (a leader: the plan rows ``F_d..F_d'''``
+    at ``t, t + h/2, t + h``, 8 each; a follower: its parent's :data:`BC` broadcast at the
+    four stages, ``4 BC.size``); the :data:`NOMINAL` and :data:`EXO` columns at the three
+    stage times; the parameter row (:data:`P`). Outputs: ``x_next``, the stage-1 :data:`AUX`
+    and, if ``has_children``, the broadcast at the four stages.
+    """
+    return _robot_step(loop.plant, loop.laws, loop.epsilon, loop.pid_filter, loop.h, is_follower, has_children)
+
+
+@functools.lru_cache(maxsize=32)
+def _robot_step(plant: Plant, laws: frozenset[str], epsilon: float, pid_filter: float, h: float,
+                is_follower: bool, has_children: bool) -> ca.Function:
+    """:func:`robot_step`, cached per team layout (it does not depend on the team size)."""
+    import casadi as ca
+
+    B = CasadiBackend()
+    x = ca.SX.sym("x", len(STATE))
+    nom = [ca.SX.sym(f"nominal{i}", len(NOMINAL)) for i in range(3)]
+    exo = [ca.SX.sym(f"exo{i}", len(EXO)) for i in range(3)]
+    p = ca.SX.sym("p", P.size)
+    pc: list[CasadiExpr] = [p[i] for i in range(P.size)]
+    if is_follower:
+        sources = [ca.SX.sym("parent", 4 * BC.size)]
+    else:
+        sources = [ca.SX.sym(f"plan{i}", 8) for i in range(3)]
+    broadcasts: list[CasadiExpr] = []
+    stage = iter(range(4))  # rk4_stages calls the rate at stages 1, 2, 3, 4 in this order
+
+    def rate(y: CasadiExpr, half: int) -> tuple[CasadiExpr, CasadiExpr]:
+        """The closed-loop rate at RK4 stage ``next(stage)`` (half-step input ``half``)."""
+        s = next(stage)
+        assert STAGE_HALF[s] == half
+        if is_follower:
+            pbc: list[CasadiExpr] = [sources[0][s * BC.size + k] for k in range(BC.size)]
+            l, phi = pc[P.l_phi]  # noqa: E741 (the dissertation's l)
+            ref = follower_reference(B, pbc, l, phi)
+            lead_speed, lead_rate = pbc[BC.speed], pbc[BC.theta_dot]
+        else:
+            plan = sources[half]
+            ref = [[plan[2 * r], plan[2 * r + 1]] for r in range(4)]
+            lead_speed = lead_rate = ca.SX(0)
+        rates, aux, bc = robot_rates(B, [y[i] for i in range(len(STATE))], ref, lead_speed, lead_rate,
+                                     [nom[half][i] for i in range(len(NOMINAL))],
+                                     [exo[half][i] for i in range(len(EXO))], pc, ca.SX(epsilon),
+                                     ca.SX(pid_filter), laws, plant)
+        broadcasts.append(ca.vertcat(*bc))
+        return ca.vertcat(*rates), ca.vertcat(*aux)
+
+    x_next, (_, aux) = rk4_stages(rate, x, h, 0, 1, 2)
+    outs = [x_next, aux] + ([ca.vertcat(*broadcasts)] if has_children else [])
+    ins = [x, *sources, *nom, *exo, p]
+    return ca.Function(_name((is_follower, has_children)), ins, ca.cse(outs))
+
+
+def operation_count(f: ca.Function) -> dict[str, int]:
+    """``{"flops": ..., "sin": ..., "cos": ...}``: the arithmetic instructions of an SX Function
+    (CasADi's own instruction list: inputs, outputs and constants are not counted)."""
+    import casadi as ca
+
+    skip = {ca.OP_INPUT, ca.OP_OUTPUT, ca.OP_CONST, ca.OP_PARAMETER}
+    count = {"flops": 0, "sin": 0, "cos": 0}
+    for k in range(f.n_instructions()):
+        op = f.instruction_id(k)
+        if op in skip:
+            continue
+        count["flops"] += 1
+        if op == ca.OP_SIN:
+            count["sin"] += 1
+        elif op == ca.OP_COS:
+            count["cos"] += 1
+    return count
+
+
+# --- C: the generated step functions and the driver
+
+
+DRIVER = r"""
+/* ---- flatsim fused RK4 driver (flatsim/sim/kernel.py) ---- */
+#include <string.h>
+#ifdef _OPENMP
+#include <omp.h>
+#endif
+#define NX {nx}
+#define NAUX {naux}
+#define NBC4 {nbc4}
+#define NP {np}
+#define NNOM {nnom}
+#define NEXO {nexo}
+#define SZ_ARG {sz_arg}
+#define SZ_RES {sz_res}
+#define SZ_IW {sz_iw}
+#define SZ_W {sz_w}
+typedef int (*step_fn)(const casadi_real**, casadi_real**, casadi_int*, casadi_real*, int);
+static const double ZERO_NOMINAL[NNOM] = {{0}};
+
+static step_fn kind_function(int kind) {{
+  switch (kind) {{
+{cases}
+    default: return 0;
+  }}
+}}
+
+/* Robots [start, stop) of one group over m steps (the first m_real advance the state; a
+   step beyond them only records). Arrays are C-ordered NumPy buffers; see kernel.py. */
+CASADI_SYMBOL_EXPORT int flatsim_kernel_group(
+    int kind, long long start, long long stop, long long n, long long m, long long m_real, long long k0,
+    long long n_half, const double* plan, const double* nominal, long long n_ol, const long long* ol_index,
+    const double* exo0, const double* exoh, const double* exo1, long long n_exo,
+    const double* params, const long long* parent, const long long* bc_slot, double* bcbuf, long long n_par,
+    double* X, const long long* rec_slot, double* rec_x, double* rec_aux, long long* evals, int threads) {{
+  step_fn f = kind_function(kind);
+  int follower = kind >= 2, has_children = (kind % 2) == 0;
+  long long i;
+  if (!f) return 1;
+#pragma omp parallel for schedule(static) num_threads(threads)
+  for (i = start; i < stop; ++i) {{
+    double x[NX], xn[NX], aux[NAUX], w[SZ_W + 1];
+    casadi_int iw[SZ_IW + 1];
+    const casadi_real* arg[SZ_ARG + 1];
+    casadi_real* res[SZ_RES + 1];
+    const double* p = params + i * NP;
+    long long ol = ol_index[i], e = n_exo == n ? i : 0, j, s;
+    memcpy(x, X + i * NX, sizeof x);
+    for (j = 0; j < m; ++j) {{
+      long long k = k0 + j, half[3], a = 0;
+      for (s = 0; s < 3; ++s) half[s] = 2 * k + s < n_half ? 2 * k + s : n_half - 1;
+      arg[a++] = x;
+      if (follower) {{
+        arg[a++] = bcbuf + (j * n_par + bc_slot[parent[i]]) * NBC4;
+      }} else {{
+        for (s = 0; s < 3; ++s) arg[a++] = plan + half[s] * 8;
+      }}
+      for (s = 0; s < 3; ++s) arg[a++] = ol >= 0 ? nominal + (half[s] * n_ol + ol) * NNOM : ZERO_NOMINAL;
+      arg[a++] = exo0 + (j * n_exo + e) * NEXO;
+      arg[a++] = exoh + (j * n_exo + e) * NEXO;
+      arg[a++] = exo1 + (j * n_exo + e) * NEXO;
+      arg[a++] = p;
+      res[0] = xn;
+      res[1] = aux;
+      res[2] = has_children ? bcbuf + (j * n_par + bc_slot[i]) * NBC4 : 0;
+      f(arg, res, iw, w, 0);
+      if (rec_slot[j] >= 0) {{
+        memcpy(rec_x + (rec_slot[j] * n + i) * NX, x, sizeof x);
+        memcpy(rec_aux + (rec_slot[j] * n + i) * NAUX, aux, sizeof aux);
+      }}
+      if (j < m_real) memcpy(x, xn, sizeof x);
+    }}
+    memcpy(X + i * NX, x, sizeof x);
+    if (evals) evals[i] += m;
+  }}
+  return 0;
+}}
+
+CASADI_SYMBOL_EXPORT int flatsim_kernel_openmp(void) {{
+#ifdef _OPENMP
+  return 1;
+#else
+  return 0;
+#endif
+}}
+"""
+
+
+def kernel_source(functions: dict[tuple[bool, bool], ca.Function]) -> str:
+    """The C of the step ``functions`` (CasADi's code generator) followed by :data:`DRIVER`."""
+    import casadi as ca
+
+    with tempfile.TemporaryDirectory() as tmp:
+        gen = ca.CodeGenerator("flatsim_kernel.c", {"with_header": False})
+        for f in functions.values():
+            gen.add(f)
+        gen.generate(tmp + os.sep)
+        source = Path(tmp, "flatsim_kernel.c").read_text()
+    fs = list(functions.values())
+    cases = "\n".join(f"    case {KINDS.index(kind)}: return {f.name()};" for kind, f in functions.items())
+    driver = DRIVER.format(nx=len(STATE), naux=len(AUX), nbc4=4 * BC.size, np=P.size, nnom=len(NOMINAL),
+                           nexo=len(EXO), sz_arg=max(f.sz_arg() for f in fs), sz_res=max(f.sz_res() for f in fs),
+                           sz_iw=max(f.sz_iw() for f in fs), sz_w=max(f.sz_w() for f in fs), cases=cases)
+    return source + driver
+
+
+def _build(source: str, name: str, flags: tuple[str, ...]) -> Path | None:
+    """``source`` compiled with ``flags`` into a shared library cached under its hash, or None
+    (no compiler, or compilation failed).
+
+    The one place this module compiles C; it uses :func:`flatsim.compiled.compiler` and
+    :func:`flatsim.compiled.cache_dir` (to be switched to the hardened cache API at merge).
+    """
+    cc = compiled.compiler()
+    if cc is None:
+        return None
+    digest = hashlib.sha256("\0".join([source, *flags, cc]).encode()).hexdigest()[:16]
+    lib = compiled.cache_dir() / f"{name}_{digest}.so"
+    if lib.exists():
+        return lib
+    lib.parent.mkdir(parents=True, exist_ok=True)
+    with tempfile.TemporaryDirectory(dir=lib.parent) as tmp:
+        src = Path(tmp, f"{name}.c")
+        src.write_text(source)
+        out = Path(tmp, lib.name)
+        proc = subprocess.run([cc, *flags, str(src), "-o", str(out), "-lm"], capture_output=True, text=True)
+        if proc.returncode != 0:
+            return None
+        os.replace(out, lib)
+    return lib
+
+
+@dataclass(frozen=True)
+class Kernel:
+    """A loaded kernel library: its C entry point, whether it has OpenMP, and its step functions."""
+
+    group: Callable[..., int]
+    openmp: bool
+    functions: dict[tuple[bool, bool], Any]
+    path: Path
+
+
+@functools.lru_cache(maxsize=16)
+def _load(path: Path) -> tuple[Callable[..., int], bool]:
+    lib = ctypes.CDLL(str(path))
+    fn = lib.flatsim_kernel_group
+    ll, vp = ctypes.c_longlong, ctypes.c_void_p
+    fn.argtypes = [ctypes.c_int, ll, ll, ll, ll, ll, ll, ll, vp, vp, ll, vp, vp, vp, vp, ll, vp, vp, vp, vp, ll,
+                   vp, vp, vp, vp, vp, ctypes.c_int]
+    fn.restype = ctypes.c_int
+    return fn, bool(lib.flatsim_kernel_openmp())
+
+
+def kernel_for(loop: ClosedLoop) -> Kernel | None:
+    """The compiled kernel of ``loop``'s team layout, or None when no C compiler works.
+
+    Built once per layout and process (what the step depends on: plant, laws, settings, step
+    and the kinds of groups, not the team size); the library is cached on disk by the hash of
+    its source. Tries OpenMP first, then a single-threaded build.
+    """
+    if compiled.compiler() is None:
+        return None
+    kinds = tuple(sorted({(g.level > 0, g.has_children) for g in loop.team.groups}, key=KINDS.index))
+    return _kernel(loop.plant, loop.laws, loop.epsilon, loop.pid_filter, loop.h, kinds, compiled.compiler(),
+                   str(compiled.cache_dir()))
+
+
+@functools.lru_cache(maxsize=16)
+def _kernel(plant: Plant, laws: frozenset[str], epsilon: float, pid_filter: float, h: float,
+            kinds: tuple[tuple[bool, bool], ...], cc: str | None, cache: str) -> Kernel | None:
+    """:func:`kernel_for` of one layout (``cc`` and ``cache`` only key the memo)."""
+    functions = {kind: _robot_step(plant, laws, epsilon, pid_filter, h, *kind) for kind in kinds}
+    source = kernel_source(functions)
+    path = _build(source, "flatsim_kernel", FLAGS + OPENMP) or _build(source, "flatsim_kernel", FLAGS)
+    if path is None:
+        return None
+    group, openmp = _load(path)
+    return Kernel(group, openmp, functions, path)
+
+
+def _ptr(a: np.ndarray) -> int:
+    return int(a.ctypes.data)
+
+
+def _check(name: str, a: np.ndarray, shape: tuple[int, ...], dtype: type) -> None:
+    """The C driver writes through raw pointers: refuse any buffer it would overrun."""
+    if a.shape != shape or a.dtype != dtype or not a.flags.c_contiguous or not a.flags.writeable:
+        raise ValueError(f"{name}: expected a writeable C-ordered {np.dtype(dtype).name} array of shape {shape}, "
+                         f"got {a.dtype.name} {a.shape}")
+
+
+def chunk_steps(loop: ClosedLoop, n_par: int, n_exo: int) -> int:
+    """Steps per kernel call: buffers of about :data:`CHUNK_BYTES`, a multiple of the noise
+    block (random draws are made once per block), at most :data:`MAX_CHUNK`."""
+    per_step = 8 * (n_par * 4 * BC.size + 3 * n_exo * len(EXO))
+    blocks = max(1, min(MAX_CHUNK // NOISE_BLOCK, CHUNK_BYTES // max(1, per_step * NOISE_BLOCK)))
+    return min(blocks * NOISE_BLOCK, max(1, loop.n_steps))
+
+
+def integrate_kernel(kernel: Kernel, loop: ClosedLoop, X0: FloatArray, plan_jets: FloatArray, nominal: FloatArray,
+                     rec_X: FloatArray, rec_aux: FloatArray, rec_steps: np.ndarray, delayed: FloatArray | None = None,
+                     n_threads: int | None = None, evals: np.ndarray | None = None) -> None:
+    """Run the horizon of ``loop`` with ``kernel``, writing the recorded samples in place.
+
+    ``plan_jets`` ``(2 n_steps + 1, 4, 2)``, ``nominal`` ``(2 n_steps + 1, n_ol, 6)`` and
+    ``delayed`` ``(2 n_steps + 1, n_leaders, BC.size)`` on the half-step grid; ``rec_X``
+    ``(len(rec_steps), n, len(STATE))`` and ``rec_aux`` ``(len(rec_steps), n, len(AUX))``
+    C-ordered float64, filled at the steps ``rec_steps`` (sorted, ending with ``n_steps``).
+    ``evals``, if given, an int64 ``(n,)`` array to which each robot's count of step
+    evaluations is added (the work done, for tests and the benchmark).
+    """
+    n_rec = len(rec_steps)
+    _check("rec_X", rec_X, (n_rec, loop.team.n, len(STATE)), np.float64)
+    _check("rec_aux", rec_aux, (n_rec, loop.team.n, len(AUX)), np.float64)
+    if evals is not None:
+        _check("evals", evals, (loop.team.n,), np.int64)
+    if n_rec == 0 or rec_steps[-1] != loop.n_steps:
+        raise ValueError(f"rec_steps: must end with the last step {loop.n_steps}")
+    team = loop.team
+    n, n_steps = team.n, loop.n_steps
+    n_threads = n_threads or threads()
+    plan = np.ascontiguousarray(plan_jets.reshape(len(plan_jets), 8), dtype=np.float64)
+    nom = np.ascontiguousarray(nominal, dtype=np.float64)
+    n_half, n_ol = len(plan), nom.shape[1]
+    ol_index = np.full(n, -1, dtype=np.int64)
+    ol_index[team.open_loop] = np.arange(len(team.open_loop))
+    has_children = np.zeros(n, dtype=bool)
+    for g in team.groups:
+        has_children[g.robots] = g.has_children
+    bc_slot = np.where(has_children, np.cumsum(has_children) - 1, -1).astype(np.int64)
+    n_par = int(has_children.sum())
+    parent = np.ascontiguousarray(team.parent, dtype=np.int64)
+    params = np.ascontiguousarray(team.param_matrix())
+    exo = Exogenous(loop.perturbations, loop.h, n)
+    m_chunk = chunk_steps(loop, n_par, exo.n)
+    X = np.array(X0, dtype=np.float64, order="C")
+    if delayed is not None:
+        lead_parents = np.flatnonzero(has_children & (team.parent < 0))
+        delayed = np.ascontiguousarray(delayed)
+    for k0 in range(0, max(1, n_steps), m_chunk):
+        m_real = min(m_chunk, n_steps - k0)
+        m = m_real + (1 if k0 + m_real == n_steps else 0)  # the last chunk also records the final step
+        ks = k0 + np.arange(m)
+        pos = np.minimum(np.searchsorted(rec_steps, ks), len(rec_steps) - 1)
+        rec_slot = np.where(rec_steps[pos] == ks, pos, -1).astype(np.int64)
+        e0, eh, e1 = (np.ascontiguousarray(a) for a in exo.stages(k0, m))
+        bcbuf = np.empty((m, max(1, n_par), 4 * BC.size))
+        for g in team.groups:
+            kind = KINDS.index((g.level > 0, g.has_children))
+            status = kernel.group(kind, g.robots.start, g.robots.stop, n, m, m_real, k0, n_half, _ptr(plan),
+                                  _ptr(nom), n_ol, _ptr(ol_index), _ptr(e0), _ptr(eh), _ptr(e1), exo.n,
+                                  _ptr(params), _ptr(parent), _ptr(bc_slot), _ptr(bcbuf), n_par, _ptr(X),
+                                  _ptr(rec_slot), _ptr(rec_X), _ptr(rec_aux), None if evals is None else _ptr(evals),
+                                  n_threads)
+            if status != 0:
+                raise RuntimeError(f"kernel: no step function for group kind {KINDS[kind]}")
+            if delayed is not None and g.level == 0 and g.has_children:
+                # followers of leaders receive the delayed broadcast, not the live one
+                half = np.minimum(2 * ks[:, None] + np.array(STAGE_HALF)[None, :], n_half - 1)  # (m, 4)
+                rows = delayed[half][:, :, lead_parents]  # (m, 4, n_lp, BC)
+                bcbuf[:, bc_slot[lead_parents]] = rows.transpose(0, 2, 1, 3).reshape(m, len(lead_parents), -1)
