@@ -43,12 +43,26 @@ class Config:
     total_budget_s: float = 810.0
     #: time kept back for the remaining cases and writing the outputs
     reserve_s: float = 20.0
+    #: throughput rows (section 3b): followers (robots = followers + 1), the simulated seconds of
+    #: the integration-alone rows, the largest N of the mapaccum row, the one-thread row's largest N
+    throughput_followers: tuple[int, ...] = (2, 99, 999, 9_999, 99_999)
+    throughput_duration: float = 3.0
+    throughput_mapaccum_max: int = 999
+    throughput_single_thread_max: int = 9_999
+    #: whole runs of the kernel backend in a child process (followers, simulated seconds)
+    full_runs: tuple[tuple[int, float], ...] = ((999, DURATION), (9_999, DURATION), (99_999, 5.0))
     tooling: bool = True
     tooling_commands: dict[str, list[str]] = field(default_factory=dict)
+
+    def throughput_record_dt(self, n_followers: int) -> float:
+        """Recording step of a throughput case: 10 ms, 100 ms beyond 50 000 robots (memory)."""
+        return 0.01 if n_followers < 50_000 else 0.1
 
     @classmethod
     def quick(cls) -> Config:
         """Tiny sizes for the smoke test and ``--quick`` (a few seconds in all)."""
         return cls(plan_instants=51, plan_repeats=3, pc_repeats=2, ipopt_intervals=100, ipopt_repeats=2,
                    model_batches=(1, 50), model_budget_s=0.01, loop_single_above=10, sim_followers=(2,),
-                   sim_duration=0.5, sim_repeats=2, ivp_followers=(2,), ivp_rtol=1e-4, ivp_atol=1e-7, tooling=False)
+                   sim_duration=0.5, sim_repeats=2, ivp_followers=(2,), ivp_rtol=1e-4, ivp_atol=1e-7, tooling=False,
+                   throughput_followers=(2, 29), throughput_duration=0.2, throughput_mapaccum_max=2,
+                   throughput_single_thread_max=29, full_runs=((2, 0.2), (29, 0.2)))

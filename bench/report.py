@@ -248,7 +248,60 @@ def _md_simulation(s: dict[str, Any]) -> list[str]:
     for sk in s.get("skipped", []):
         out.append(f"| {sk['followers']} | {sk['label']} | - | - | 0 | - | - | {sk['reason']} |")
     out += ["", "![simulation cost against team size](sim_cost.png)", ""]
+    if s.get("throughput"):
+        out += _md_throughput(s["throughput"])
     return out
+
+
+def _md_throughput(t: dict[str, Any]) -> list[str]:
+    """Section 3b: robot-steps/s per backend against the scalar bound measured in the same run."""
+    micro, ops = t.get("micro", {}), t.get("kernel_operations", {})
+    la0, la1 = t.get("load_average_start"), t.get("load_average_end")
+    out = ["### 3b. Throughput of the team integration against the machine's bound", "",
+           f"Load averages (1, 5, 15 min) at the start of this part {la0} and at its end {la1}; "
+           f"{t.get('cpu_count')} cores, the kernel on {t.get('threads')} threads (`FLATSIM_THREADS`)."]
+    if "flop_per_s" in micro:
+        out.append(f"Micro-benchmark (C, one core, `-O2` without vectorisation): {micro['flop_per_s'] / 1e9:.2f} "
+                   f"GFLOP/s scalar (8 independent multiply-add chains), a glibc sin+cos pair "
+                   f"{micro['sincos_pair_s'] * 1e9:.1f} ns.")
+    for name, c in ops.items():
+        out.append(f"`{name}`: {c['flops']} operations per robot-step of which {c['sin']} sin and {c['cos']} cos "
+                   "(CasADi's instruction count of the whole RK4 step after `cse`).")
+    b1, ball = t.get("bound_scalar_1_core"), t.get("bound_scalar_all_threads")
+    if b1:
+        out.append(f"Scalar bound of a follower's step (flops at the scalar rate plus its sin/cos pairs): "
+                   f"{b1 / 1e6:.2f} M robot-steps/s on one core, {ball / 1e6:.2f} M on {t.get('threads')}.")
+    out += ["", "Integration alone (no planning, no metrics; the same formation as above, grid behind the leader, "
+            "1 ms steps). `kernel`: the fused per-robot RK4 kernel (`flatsim.sim.kernel`, the compiled path of "
+            "`backend=\"casadi\"`); `kernel_1_thread`: the same on one thread; `mapaccum_c`: the `mapaccum` "
+            "C path it replaced (`flatsim.sim.integrators.integrate_mapaccum`). Fraction of bound: wall "
+            "robot-steps/s over the bound for the threads used.", "",
+            "| robots | backend | threads | simulated s | wall | CPU | robot-steps/s (wall) | per CPU-s | "
+            "fraction of bound |", "|---|---|---|---|---|---|---|---|---|"]
+    for c in t.get("integration", []):
+        frac = c.get("fraction_of_scalar_bound")
+        per_cpu = c.get("robot_steps_per_cpu_s")
+        out.append(f"| {c['robots']:,} | {c['label']} | {c['threads']} | {c['duration_s']:g} | {c['wall_s']:.2f} s | "
+                   f"{c['cpu_s']:.2f} s | {c['robot_steps_per_s'] / 1e6:.2f} M | "
+                   f"{'-' if per_cpu is None else f'{per_cpu / 1e6:.2f} M'} | "
+                   f"{'-' if frac is None else f'{frac:.0%}'} |")
+    for sk in t.get("skipped", []):
+        out.append(f"| {sk['followers'] + 1:,} | {sk['label']} | - | - | - | - | - | - | not run: {sk['reason']} |")
+    growth = t.get("kernel_cost_growth", {})
+    if growth:
+        out += ["", "Kernel cost growth: " + ", ".join(
+            f"{k} robots: {g['time_ratio']:.2f}x the time for {g['robots_ratio']:.1f}x the robots"
+            for k, g in growth.items()) + "."]
+    out += ["", "Whole `simulate.run` (kernel backend, metrics included) in a child process, with its peak resident "
+            "memory (`ru_maxrss`).", "", "| robots | simulated s | record step | wall | CPU | robot-steps/s | "
+            "peak memory |", "|---|---|---|---|---|---|---|"]
+    for c in t.get("full_runs", []):
+        if "error" in c:
+            out.append(f"| {c['followers'] + 1:,} | {c['duration_s']:g} | - | - | - | - | {c['error']} |")
+            continue
+        out.append(f"| {c['robots']:,} | {c['duration_s']:g} | {c['record_dt_s'] * 1e3:g} ms | {c['wall_s']:.2f} s | "
+                   f"{c['cpu_s']:.2f} s | {c['robot_steps_per_s'] / 1e6:.2f} M | {c['peak_rss_gib']:.2f} GiB |")
+    return [*out, ""]
 
 
 def _md_tooling(t: dict[str, Any]) -> list[str]:

@@ -24,7 +24,7 @@ if TYPE_CHECKING:
 
 #: ``{label: run() keyword arguments}``; the first is the reference of the ratios
 SIM_VARIANTS: dict[str, dict[str, Any]] = {
-    "casadi_c": {"backend": "casadi", "compiled": True},
+    "casadi_c": {"backend": "casadi", "compiled": True},  # the fused kernel (flatsim.sim.kernel)
     "casadi_vm": {"backend": "casadi", "compiled": False},
     "numpy": {"backend": "numpy"},
 }
@@ -85,6 +85,9 @@ def bench_simulation(cfg: Config, deadline: Deadline | None = None) -> dict[str,
     with tempfile.TemporaryDirectory(prefix="flatsim-bench-cache-") as cache:
         os.environ["FLATSIM_CACHE"] = cache  # the compiled variant starts from an empty cache
         try:
+            from bench.throughput import bench_throughput
+
+            out["throughput"] = bench_throughput(cfg, deadline)
             _simulate_sizes(cfg, out, deadline)
         finally:
             if old_cache is None:

@@ -96,6 +96,7 @@ def test_decimated_recording_keeps_every_kth_step_and_the_last():
 def test_one_and_two_threads_and_any_chunking_give_identical_bits(monkeypatch):
     sc = formation(6, "grid", topology="chain", controller=["flatness", "pid"], duration=0.6, record_dt=0.01,
                    leader=LEADER)
+    monkeypatch.setattr(K, "MIN_ROBOTS_PER_THREAD", 1)  # every group of two or more on two threads
     one, _, _ = run_kernel(sc, n_threads=1)
     two, _, _ = run_kernel(sc, n_threads=2)
     monkeypatch.setattr(K, "CHUNK_BYTES", 1)  # one noise block (500 steps) per call: two chunks

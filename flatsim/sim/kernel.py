@@ -56,6 +56,9 @@ OPENMP = ("-fopenmp",)
 CHUNK_BYTES = 64 * 2**20
 #: most steps per chunk (a multiple of the noise block, so random draws are made once)
 MAX_CHUNK = 8 * NOISE_BLOCK
+#: robots per thread below which a group runs on fewer threads (a thread's share of a small
+#: group is shorter than the wait for a descheduled thread at the group's closing barrier)
+MIN_ROBOTS_PER_THREAD = 16
 #: stage -> index of the half-step input it takes (t, t + h/2, t + h/2, t + h)
 STAGE_HALF = (0, 1, 1, 2)
 #: the four per-robot step kinds, ``(is_follower, has_children)``
@@ -131,7 +134,8 @@ def _robot_step(plant: Plant, laws: frozenset[str], epsilon: float, pid_filter: 
         broadcasts.append(ca.vertcat(*bc))
         return ca.vertcat(*rates), ca.vertcat(*aux)
 
-    x_next, (_, aux) = rk4_stages(rate, x, h, 0, 1, 2)
+    # THE RK4, over SX: its arithmetic is the same on a CasADi vector (its stubs say ndarray)
+    x_next, (_, aux) = rk4_stages(rate, x, h, 0, 1, 2)  # type: ignore[arg-type]
     outs = [x_next, aux] + ([ca.vertcat(*broadcasts)] if has_children else [])
     ins = [x, *sources, *nom, *exo, p]
     return ca.Function(_name((is_follower, has_children)), ins, ca.cse(outs))
@@ -292,12 +296,18 @@ def _build(source: str, name: str, flags: tuple[str, ...]) -> Path | None:
 
 @dataclass(frozen=True)
 class Kernel:
-    """A loaded kernel library: its C entry point, whether it has OpenMP, and its step functions."""
+    """A loaded kernel library: its C entry point, whether it has OpenMP, where it is, and the
+    layout it was built for (:meth:`step_functions` rebuilds its SX Functions on demand)."""
 
     group: Callable[..., int]
     openmp: bool
-    functions: dict[tuple[bool, bool], Any]
     path: Path
+    layout: tuple[Any, ...]
+
+    def step_functions(self) -> dict[tuple[bool, bool], ca.Function]:
+        """``{(is_follower, has_children): robot step Function}`` of the groups it runs."""
+        *settings, kinds = self.layout
+        return {kind: _robot_step(*settings, *kind) for kind in kinds}
 
 
 @functools.lru_cache(maxsize=16)
@@ -311,31 +321,62 @@ def _load(path: Path) -> tuple[Callable[..., int], bool]:
     return fn, bool(lib.flatsim_kernel_openmp())
 
 
+@functools.lru_cache(maxsize=1)
+def code_fingerprint() -> str:
+    """Hash of every Python file of the runtime and the generated model (what the kernel's C
+    is generated from) and of the installed CasADi (its path, size and time): a change to any
+    law re-generates the C. Found without importing anything (imports cost tenths of a second)."""
+    from importlib.util import find_spec
+
+    roots = []
+    for name in ("flatsim", "flatsim._generated"):
+        spec = find_spec(name)
+        roots += [Path(p) for p in (spec.submodule_search_locations or [])] if spec else []
+    h = hashlib.sha256()
+    casadi = find_spec("casadi")
+    if casadi is not None and casadi.origin:
+        st = Path(casadi.origin).stat()
+        h.update(f"{casadi.origin}:{st.st_size}:{st.st_mtime_ns}".encode())
+    for root in roots:
+        for path in sorted(root.rglob("*.py")):
+            h.update(str(path.relative_to(root)).encode() + b"\0" + path.read_bytes())
+    return h.hexdigest()
+
+
 def kernel_for(loop: ClosedLoop) -> Kernel | None:
     """The compiled kernel of ``loop``'s team layout, or None when no C compiler works.
 
-    Built once per layout and process (what the step depends on: plant, laws, settings, step
-    and the kinds of groups, not the team size); the library is cached on disk by the hash of
-    its source. Tries OpenMP first, then a single-threaded build.
+    What the step depends on (plant, laws, settings, step and the kinds of groups, not the
+    team size) keys a memo in this process and, with :func:`code_fingerprint`, an index file
+    in the cache directory naming the library, so a later process skips building the SX
+    graph and generating C. Tries OpenMP first, then a single-threaded build.
     """
-    if compiled.compiler() is None:
+    cc = compiled.compiler()
+    if cc is None:
         return None
     kinds = tuple(sorted({(g.level > 0, g.has_children) for g in loop.team.groups}, key=KINDS.index))
-    return _kernel(loop.plant, loop.laws, loop.epsilon, loop.pid_filter, loop.h, kinds, compiled.compiler(),
-                   str(compiled.cache_dir()))
+    layout = (loop.plant, loop.laws, loop.epsilon, loop.pid_filter, loop.h, kinds)
+    return _kernel(layout, cc, str(compiled.cache_dir()))
 
 
 @functools.lru_cache(maxsize=16)
-def _kernel(plant: Plant, laws: frozenset[str], epsilon: float, pid_filter: float, h: float,
-            kinds: tuple[tuple[bool, bool], ...], cc: str | None, cache: str) -> Kernel | None:
-    """:func:`kernel_for` of one layout (``cc`` and ``cache`` only key the memo)."""
-    functions = {kind: _robot_step(plant, laws, epsilon, pid_filter, h, *kind) for kind in kinds}
-    source = kernel_source(functions)
-    path = _build(source, "flatsim_kernel", FLAGS + OPENMP) or _build(source, "flatsim_kernel", FLAGS)
-    if path is None:
-        return None
+def _kernel(layout: tuple[Any, ...], cc: str, cache: str) -> Kernel | None:
+    """:func:`kernel_for` of one layout, compiler and cache directory."""
+    *settings, kinds = layout
+    plant, laws, *rest = settings  # a frozenset's repr depends on the process's string hashing: sort it
+    key = hashlib.sha256(repr((code_fingerprint(), plant, sorted(laws), rest, kinds, FLAGS, OPENMP, cc)).encode())
+    index = Path(cache) / f"flatsim_kernel_{key.hexdigest()[:16]}.index"
+    path = Path(cache) / index.read_text().strip() if index.exists() else None
+    if path is None or not path.exists():
+        source = kernel_source({kind: _robot_step(*settings, *kind) for kind in kinds})
+        path = _build(source, "flatsim_kernel", FLAGS + OPENMP) or _build(source, "flatsim_kernel", FLAGS)
+        if path is None:
+            return None
+        tmp = index.with_suffix(f".{os.getpid()}.tmp")
+        tmp.write_text(path.name + "\n")
+        os.replace(tmp, index)
     group, openmp = _load(path)
-    return Kernel(group, openmp, functions, path)
+    return Kernel(group, openmp, path, layout)
 
 
 def _ptr(a: np.ndarray) -> int:
@@ -407,11 +448,13 @@ def integrate_kernel(kernel: Kernel, loop: ClosedLoop, X0: FloatArray, plan_jets
         bcbuf = np.empty((m, max(1, n_par), 4 * BC.size))
         for g in team.groups:
             kind = KINDS.index((g.level > 0, g.has_children))
+            n_g = g.robots.stop - g.robots.start
+            group_threads = max(1, min(n_threads, n_g // MIN_ROBOTS_PER_THREAD))
             status = kernel.group(kind, g.robots.start, g.robots.stop, n, m, m_real, k0, n_half, _ptr(plan),
                                   _ptr(nom), n_ol, _ptr(ol_index), _ptr(e0), _ptr(eh), _ptr(e1), exo.n,
                                   _ptr(params), _ptr(parent), _ptr(bc_slot), _ptr(bcbuf), n_par, _ptr(X),
                                   _ptr(rec_slot), _ptr(rec_X), _ptr(rec_aux), None if evals is None else _ptr(evals),
-                                  n_threads)
+                                  group_threads)
             if status != 0:
                 raise RuntimeError(f"kernel: no step function for group kind {KINDS[kind]}")
             if delayed is not None and g.level == 0 and g.has_children:
