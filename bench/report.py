@@ -221,9 +221,11 @@ def _md_simulation(s: dict[str, Any]) -> list[str]:
     out = ["## 3. Simulation: formations of N followers on the leader, 1 ms RK4 steps", "",
            "Flatness-controlled followers on a grid behind the leader (leader topology) over the whole "
            "Table 4 move (15 s, 15,000 steps), states recorded every 10 ms. `casadi_c`: "
-           "`simulate.run(backend=\"casadi\", compiled=True)` (RK4 under `mapaccum`, compiled to C; the first "
-           "run starts from an empty compile cache); `casadi_vm`: the same in CasADi's virtual machine "
-           "(`compiled=False`); `numpy`: the Python-stepped NumPy backend; `solve_ivp`: scipy RK45 per robot "
+           "`simulate.run(backend=\"casadi\", compiled=True)` (the fused per-robot RK4 "
+           "kernel of `flatsim.sim.kernel`, generated C on every core; the first run starts from an empty "
+           "compile cache); `casadi_vm`: the team's RK4 step under `mapaccum` in CasADi's virtual "
+           "machine (`compiled=False`, the path without a compiler); `numpy`: the Python-stepped NumPy "
+           "backend; `solve_ivp`: scipy RK45 per robot "
            "(the leader first, then each follower against the leader's dense output) with the same control "
            "laws, at the tolerances shown, outputs on the same grid, small N only. Wall time is the whole "
            "`run()` (model build, integration, metrics). Ratios are wall time per simulated second against "
@@ -274,8 +276,9 @@ def _md_throughput(t: dict[str, Any]) -> list[str]:
     out += ["", "Integration alone (no planning, no metrics; the same formation as above, grid behind the leader, "
             "1 ms steps). `kernel`: the fused per-robot RK4 kernel (`flatsim.sim.kernel`, the compiled path of "
             "`backend=\"casadi\"`); `kernel_1_thread`: the same on one thread; `mapaccum_c`: the `mapaccum` "
-            "C path it replaced (`flatsim.sim.integrators.integrate_mapaccum`). Fraction of bound: wall "
-            "robot-steps/s over the bound for the threads used.", "",
+            "C path it replaced (`flatsim.sim.integrators.integrate_mapaccum`). Each case runs once untimed "
+            "(compilation, thread start-up) when that run is shorter than 20 s, then timed. Fraction of bound: "
+            "wall robot-steps/s over the bound for the threads used.", "",
             "| robots | backend | threads | simulated s | wall | CPU | robot-steps/s (wall) | per CPU-s | "
             "fraction of bound |", "|---|---|---|---|---|---|---|---|---|"]
     for c in t.get("integration", []):

@@ -112,15 +112,21 @@ def integration_case(label: str, n_followers: int, duration: float, record_dt: f
     kernel = K.kernel_for(loop) if label.startswith("kernel") else None
     build_s = time.perf_counter() - t_build
     rec = Recording(loop.n_steps, loop.record_every, loop.team.n)
-    t0, c0 = time.perf_counter(), time.process_time()
-    if label == "mapaccum_c":
-        integrate_mapaccum(loop, X0, jets, nominal, True)
-    elif kernel is not None:
-        K.integrate_kernel(kernel, loop, X0, jets, nominal, rec.X, rec.aux, rec.steps, n_threads=threads)
-    wall, cpu = time.perf_counter() - t0, time.process_time() - c0
+
+    def once() -> tuple[float, float]:
+        t0, c0 = time.perf_counter(), time.process_time()
+        if label == "mapaccum_c":
+            integrate_mapaccum(loop, X0, jets, nominal, True)
+        elif kernel is not None:
+            K.integrate_kernel(kernel, loop, X0, jets, nominal, rec.X, rec.aux, rec.steps, n_threads=threads)
+        return time.perf_counter() - t0, time.process_time() - c0
+
+    first, _ = once()  # compiles (mapaccum), starts the threads, touches the recording
+    wall, cpu = once() if first < 20.0 else (first, _)
     steps = robots(sc) * loop.n_steps
     return {"label": label, "followers": n_followers, "robots": robots(sc), "duration_s": duration,
-            "steps": loop.n_steps, "threads": threads, "wall_s": wall, "cpu_s": cpu, "kernel_lookup_s": build_s,
+            "steps": loop.n_steps, "threads": threads, "wall_s": wall, "cpu_s": cpu, "first_wall_s": first,
+            "kernel_lookup_s": build_s,
             "robot_steps_per_s": steps / wall, "robot_steps_per_cpu_s": steps / cpu if cpu > 0 else None}
 
 
