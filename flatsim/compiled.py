@@ -130,12 +130,12 @@ def _identity(real: str, mtime_ns: int, size: int) -> str:
     return f"{real}\n{proc.stdout.strip()}"
 
 
-def cache_key(source: str, identity: str) -> str:
-    """32 hex digits of SHA-256 over the C source, :data:`CFLAGS`, the compiler identity,
+def cache_key(source: str, identity: str, flags: tuple[str, ...] = CFLAGS) -> str:
+    """32 hex digits of SHA-256 over the C source, the compiler flags, the compiler identity,
     the CasADi version and the machine: a change in any of them is a different library."""
     import casadi as ca
 
-    fields = {"version": KEY_VERSION, "source": hashlib.sha256(source.encode()).hexdigest(), "cflags": CFLAGS,
+    fields = {"version": KEY_VERSION, "source": hashlib.sha256(source.encode()).hexdigest(), "cflags": list(flags),
               "compiler": identity, "casadi": ca.CasadiMeta.version(), "machine": platform.machine()}
     return hashlib.sha256(json.dumps(fields, sort_keys=True).encode()).hexdigest()[:32]
 
@@ -266,7 +266,7 @@ def _load(functions: list[ca.Function], lib: Path) -> list[ca.Function]:
     return loaded
 
 
-def _build(source: str, cc: str, identity: str, lib: Path, what: str) -> None:
+def _build(source: str, cc: str, identity: str, lib: Path, what: str, flags: tuple[str, ...] = CFLAGS) -> None:
     """Compile ``source`` into ``lib`` (via a ``tmp*`` directory beside it) and write its sidecar."""
     directory = lib.parent
     if not _flag("FLATSIM_QUIET"):
@@ -281,7 +281,7 @@ def _build(source: str, cc: str, identity: str, lib: Path, what: str) -> None:
         src, out = tmp / f"{lib.stem}.c", tmp / lib.name
         src.write_text(source)
         try:
-            proc = subprocess.run([cc, *CFLAGS, str(src), "-o", str(out), "-lm"], capture_output=True, text=True)
+            proc = subprocess.run([cc, *flags, str(src), "-o", str(out), "-lm"], capture_output=True, text=True)
         except OSError as exc:
             raise CompileError(f"C compiler {cc!r} could not be run ({exc.strerror})") from None
         if proc.returncode != 0 or not out.is_file():
@@ -289,7 +289,7 @@ def _build(source: str, cc: str, identity: str, lib: Path, what: str) -> None:
             raise CompileError(f"C compilation with {cc} failed: {last}")
         os.chmod(out, 0o700)
         meta = {"key": lib.stem.rsplit("_", 1)[1], "size": out.stat().st_size, "sha256": _sha256(out),
-                "compiler": identity.splitlines()[1] if "\n" in identity else identity, "cflags": list(CFLAGS)}
+                "compiler": identity.splitlines()[1] if "\n" in identity else identity, "cflags": list(flags)}
         os.replace(out, lib)
         write_json(lib.with_suffix(".json"), meta)
     except OSError as exc:
@@ -348,6 +348,42 @@ def compile_functions(functions: list[ca.Function], name: str, team_size: int | 
     except CompileError:
         _remove(lib, lib.with_suffix(".json"))  # the compiler's output itself is broken: not kept
         raise
+
+
+def verify_library(lib: Path) -> str | None:
+    """Why the cached ``lib`` must not be loaded (see :func:`_verify`), or None if it may."""
+    if "_" not in lib.stem:
+        return "its name carries no cache key"
+    return _verify(lib, lib.stem.rsplit("_", 1)[1])
+
+
+def build_shared(source: str, name: str, flags: tuple[str, ...], what: str) -> Path:
+    """A verified shared library of the C ``source`` compiled with ``flags``, from the cache
+    or built now (the same keying, sidecar and verification as :func:`compile_functions`).
+
+    For callers that load the library themselves (``ctypes``): the returned path passed
+    :func:`_verify` just before it is returned. Raises :class:`CompileError` (one line).
+    """
+    if not _NAME.fullmatch(name):
+        raise ValueError(f"library name {name!r}: letters, digits and _ only")
+    cc, why = _find_compiler()
+    if cc is None:
+        raise CompileError(why)
+    identity = compiler_identity(cc)
+    lib = _prepare_dir(cache_dir()) / f"{name}_{cache_key(source, identity, flags)}.so"
+    if lib.exists() or lib.is_symlink():
+        reason = _verify(lib, lib.stem.rsplit("_", 1)[1])
+        if reason is None:
+            os.utime(lib)
+            return lib
+        _warn(f"cached library {lib} rejected ({reason}); rebuilding it")
+        _remove(lib, lib.with_suffix(".json"))
+    _build(source, cc, identity, lib, what, flags)
+    _clean(lib.parent, keep=lib.name)
+    reason = _verify(lib, lib.stem.rsplit("_", 1)[1])
+    if reason is not None:
+        raise CompileError(f"freshly built {lib} fails verification ({reason})")
+    return lib
 
 
 def maybe_compile(functions: list[ca.Function], compiled: bool | None,

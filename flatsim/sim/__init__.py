@@ -7,7 +7,8 @@
 - :mod:`~flatsim.sim.exogenous`: disturbance torques and measurement noise at the RK4 stages.
 - :mod:`~flatsim.sim.closed_loop`: laws and plant over backend columns; :class:`ClosedLoop`.
 - :mod:`~flatsim.sim.casadi_graph`: the closed loop as one CasADi Function.
-- :mod:`~flatsim.sim.integrators`: RK4 over the horizon on NumPy or compiled CasADi.
+- :mod:`~flatsim.sim.kernel`: the fused per-robot RK4 kernel (generated C, OpenMP over robots).
+- :mod:`~flatsim.sim.integrators`: RK4 over the horizon on NumPy, the fused kernel, or CasADi mapaccum.
 - :mod:`~flatsim.sim.run`: :func:`run` a scenario into a :class:`Result`.
 
 Users call :func:`flatsim.simulate.run`; this package is the machinery behind it.

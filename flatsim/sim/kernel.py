@@ -24,7 +24,6 @@ import ctypes
 import functools
 import hashlib
 import os
-import subprocess
 import tempfile
 from collections.abc import Callable
 from dataclasses import dataclass
@@ -268,30 +267,13 @@ def kernel_source(functions: dict[tuple[bool, bool], ca.Function]) -> str:
     return source + driver
 
 
-def _build(source: str, name: str, flags: tuple[str, ...]) -> Path | None:
-    """``source`` compiled with ``flags`` into a shared library cached under its hash, or None
-    (no compiler, or compilation failed).
-
-    The one place this module compiles C; it uses :func:`flatsim.compiled.compiler` and
-    :func:`flatsim.compiled.cache_dir` (to be switched to the hardened cache API at merge).
-    """
-    cc = compiled.compiler()
-    if cc is None:
+def _build(source: str, name: str, flags: tuple[str, ...], what: str = "the fused C kernel") -> Path | None:
+    """``source`` compiled with ``flags`` through the verified compile cache
+    (:func:`flatsim.compiled.build_shared`), or None if that fails (the caller falls back)."""
+    try:
+        return compiled.build_shared(source, name, flags, what)
+    except compiled.CompileError:
         return None
-    digest = hashlib.sha256("\0".join([source, *flags, cc]).encode()).hexdigest()[:16]
-    lib = compiled.cache_dir() / f"{name}_{digest}.so"
-    if lib.exists():
-        return lib
-    lib.parent.mkdir(parents=True, exist_ok=True)
-    with tempfile.TemporaryDirectory(dir=lib.parent) as tmp:
-        src = Path(tmp, f"{name}.c")
-        src.write_text(source)
-        out = Path(tmp, lib.name)
-        proc = subprocess.run([cc, *flags, str(src), "-o", str(out), "-lm"], capture_output=True, text=True)
-        if proc.returncode != 0:
-            return None
-        os.replace(out, lib)
-    return lib
 
 
 @dataclass(frozen=True)
@@ -367,7 +349,9 @@ def _kernel(layout: tuple[Any, ...], cc: str, cache: str) -> Kernel | None:
     key = hashlib.sha256(repr((code_fingerprint(), plant, sorted(laws), rest, kinds, FLAGS, OPENMP, cc)).encode())
     index = Path(cache) / f"flatsim_kernel_{key.hexdigest()[:16]}.index"
     path = Path(cache) / index.read_text().strip() if index.exists() else None
-    if path is None or not path.exists():
+    if path is not None and compiled.verify_library(path) is not None:
+        path = None  # the index may only shortcut to a library that passes the cache's verification
+    if path is None:
         source = kernel_source({kind: _robot_step(*settings, *kind) for kind in kinds})
         path = _build(source, "flatsim_kernel", FLAGS + OPENMP) or _build(source, "flatsim_kernel", FLAGS)
         if path is None:
