@@ -37,3 +37,23 @@ def as_pose(name: str, value: ArrayLike) -> FloatArray:
     if arr.shape != (3,) or not np.all(np.isfinite(arr)):
         raise ValueError(f"{name}: expected a finite pose (x, y, theta), got {value!r}")
     return arr
+
+
+def to_time(c_tau: FloatArray, duration: float, sign: float = 1.0) -> FloatArray:
+    """Coefficients in ``s = sign T tau`` from those in ``tau`` (last-but-one axis = power).
+
+    ``c_n / (sign T)^n``, refused (ValueError naming ``duration``) when float64 cannot hold
+    them, or the powers ``(T/2)^n`` that evaluation forms: for a plan of degree 15 that is
+    outside about ``1e-20 < T < 1e20`` s (closer for tiny or huge chords).
+    """
+    n = np.arange(c_tau.shape[-2])[:, None]
+    with np.errstate(all="ignore"):
+        out: FloatArray = c_tau / (sign * duration) ** n
+        powers_ok = bool(np.isfinite((duration / 2) ** n[-1, 0]))
+    tiny = np.finfo(float).tiny
+    if not (powers_ok and np.all(np.isfinite(out)) and not np.any((c_tau != 0) & (np.abs(out) < tiny))):
+        raise ValueError(
+            f"duration: {duration!r} s is outside the range where this plan's polynomial (degree "
+            f"{c_tau.shape[-2] - 1}) is representable in float64; use a duration closer to the move's scale"
+        )
+    return out

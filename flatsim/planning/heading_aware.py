@@ -16,7 +16,7 @@ from numpy.typing import ArrayLike
 
 from flatsim.angles import wrap_angle
 from flatsim.model import ParamsLike
-from flatsim.planning._common import FloatArray, as_pose, check_duration
+from flatsim.planning._common import FloatArray, as_pose, check_duration, to_time
 from flatsim.planning.limits import LimitsLike, min_duration
 from flatsim.planning.trajectory import FlatTrajectory, taylor_shift
 
@@ -69,8 +69,8 @@ def rest_to_rest(
     start: ArrayLike,
     goal: ArrayLike,
     duration: float | None,
-    *,
     params: ParamsLike | None = None,
+    *,
     limits: LimitsLike = None,
     direction: str = "auto",
     tangent_scale: float = 1.0,
@@ -119,8 +119,9 @@ def rest_to_rest(
     Raises
     ------
     ValueError
-        For a bad pose or duration, a pure rotation, or a goal that no cusp-free path of
-        the requested direction reaches with the requested headings.
+        For a bad pose or duration (also one outside the range float64 represents for a
+        degree-15 polynomial, about ``1e-20 < T < 1e20`` s), a pure rotation, or a goal
+        that no cusp-free path of the requested direction reaches with the requested headings.
     """
     p0, p1 = as_pose("start", start), as_pose("goal", goal)
     if duration is not None:
@@ -129,7 +130,8 @@ def rest_to_rest(
         raise ValueError("duration: None needs limits to compute the minimum duration")
     if direction not in ("auto", "forward", "reverse"):
         raise ValueError(f"direction must be 'auto', 'forward' or 'reverse', got {direction!r}")
-    if not (np.isfinite(tangent_scale) and tangent_scale > 0):
+    if isinstance(tangent_scale, bool) or not isinstance(tangent_scale, (int, float, np.floating, np.integer)) \
+            or not (np.isfinite(tangent_scale) and tangent_scale > 0):
         raise ValueError(f"tangent_scale must be a finite positive number, got {tangent_scale!r}")
     chord = float(np.linalg.norm(p1[:2] - p0[:2]))
     size = max(1.0, float(np.max(np.abs(p0[:2]))), float(np.max(np.abs(p1[:2]))))
@@ -170,9 +172,8 @@ def rest_to_rest(
     # about the end: tau = 1 - u, sigma(1 - u) = 1 - sigma(u), so F = q(sigma(u)) with q(rho) = p(1 - rho)
     c_u = _compose(taylor_shift(path.T, 1.0).T * (-1.0) ** np.arange(4)[:, None], TIME_LAW)
     T = 1.0 if duration is None else duration
-    n = np.arange(len(c_tau))[:, None]
-    traj = FlatTrajectory(np.array([0.0, T]), (c_tau / T**n).T[None], np.array([float(g)]),
-                          right_coeffs=(c_u / (-T) ** n).T[None])
+    traj = FlatTrajectory(np.array([0.0, T]), to_time(c_tau, T).T[None], np.array([float(g)]),
+                          right_coeffs=to_time(c_u, T, sign=-1.0).T[None])
     if duration is None:
         traj = traj.scaled(min_duration(traj, params, limits))
     return traj

@@ -17,11 +17,23 @@ from numpy.typing import ArrayLike
 
 from flatsim import model
 from flatsim.angles import wrap_angle
+from flatsim.model import REST_TOL as REST_TOL
 from flatsim.model import ParamsLike
-from flatsim.planning._common import FloatArray, IndexArray, falling
+from flatsim.planning._common import FloatArray, IndexArray, check_duration, falling
 
-#: relative size of F' below which an instant is treated as rest
-REST_TOL = 1e-9
+#: the raw generated flatness map (no rest handling: :meth:`FlatTrajectory.states` does that)
+_FLAT_TO_STATE = model.numpy_functions()["flat_to_state"]
+
+
+def _times(t: ArrayLike, where: str) -> FloatArray:
+    """Times as a non-empty finite 1-D float array, or ValueError naming ``t``."""
+    try:
+        tt = np.atleast_1d(np.asarray(t, dtype=float))
+    except (TypeError, ValueError) as exc:
+        raise ValueError(f"{where}: t must be a number or a 1-D sequence of numbers, got {t!r}") from exc
+    if tt.ndim != 1 or tt.size == 0 or not np.all(np.isfinite(tt)):
+        raise ValueError(f"{where}: t must be a non-empty finite 1-D sequence of times, got shape {tt.shape}")
+    return tt
 
 
 @dataclass(frozen=True, init=False)
@@ -92,7 +104,7 @@ class FlatTrajectory:
             mid_l = np.sum(c * h[..., None] ** n, axis=-1)
             mid_r = np.sum(right * (-h[..., None]) ** n, axis=-1)
             size = np.sum(np.abs(c) * h[..., None] ** n, axis=-1) + 1.0
-            if np.any(np.abs(mid_l - mid_r) > 1e-8 * size):
+            if not np.all(np.abs(mid_l - mid_r) <= 1e-8 * size):  # also refuses overflow (inf, nan)
                 raise ValueError("FlatTrajectory.right_coeffs do not describe the same pieces as coeffs")
         object.__setattr__(self, "breaks", b)
         object.__setattr__(self, "coeffs", c)
@@ -113,7 +125,7 @@ class FlatTrajectory:
     def _locate(self, t: FloatArray) -> tuple[IndexArray, FloatArray]:
         T = self.duration
         if np.any(t < -1e-9 * max(T, 1)) or np.any(t > T * (1 + 1e-9)):
-            raise ValueError(f"FlatTrajectory.eval: times must lie in [0, {T}]")
+            raise ValueError(f"FlatTrajectory: t must lie in [0, {T}], got [{np.min(t)}, {np.max(t)}]")
         t = np.clip(t, 0.0, T)
         k = np.clip(np.searchsorted(self.breaks, t, side="right") - 1, 0, len(self.breaks) - 2)
         return k, t - self.breaks[k]
@@ -126,10 +138,16 @@ class FlatTrajectory:
         return k, c, np.where(right, t - self.breaks[k + 1], s)
 
     def eval(self, t: ArrayLike, order: int = 4) -> FloatArray:
-        """``F`` and its derivatives: array ``(len(t), order + 1, 2)`` (rows F, F', ...)."""
-        tt = np.atleast_1d(np.asarray(t, dtype=float))
-        if order < 0:
-            raise ValueError("FlatTrajectory.eval: order must be >= 0")
+        """``F`` and its derivatives: array ``(len(t), order + 1, 2)`` (rows F, F', ...).
+
+        Raises
+        ------
+        ValueError
+            For empty, non-finite or out-of-range times ``t`` or a negative ``order``.
+        """
+        tt = _times(t, "FlatTrajectory.eval")
+        if isinstance(order, bool) or not isinstance(order, (int, np.integer)) or order < 0:
+            raise ValueError(f"FlatTrajectory.eval: order must be an integer >= 0, got {order!r}")
         k, c, s = self._local(tt)  # c: (n, 2, deg+1)
         out = np.zeros((len(tt), order + 1, 2))
         n = np.arange(self.degree + 1)
@@ -147,16 +165,20 @@ class FlatTrajectory:
         ``F_new(t) = F(t / a)`` with ``a = duration / self.duration``: speeds scale by
         ``1/a``, accelerations and (for this model, eq 19) torques by ``1/a^2``.
         """
-        if not (np.isfinite(duration) and duration > 0):
-            raise ValueError(f"duration must be a finite positive number, got {duration!r}")
-        a = duration / self.duration
+        a = check_duration(duration) / self.duration
         n = np.arange(self.degree + 1)
-        return FlatTrajectory(self.breaks * a, self.coeffs / a**n, self.gear, self.rest_heading,
-                              self.right_coeffs / a**n)
+        with np.errstate(all="ignore"):
+            coeffs, right = self.coeffs / a**n, self.right_coeffs / a**n
+            span = float(np.max(np.diff(self.breaks)) * a / 2) ** self.degree
+        lost = ((self.coeffs != 0) & (np.abs(coeffs) < np.finfo(float).tiny)) | ~np.isfinite(coeffs)
+        if np.any(lost) or not np.all(np.isfinite(right)) or not np.isfinite(span):
+            raise ValueError(f"duration: {duration!r} s is outside the range where this plan's polynomial "
+                             f"(degree {self.degree}) is representable in float64")
+        return FlatTrajectory(self.breaks * a, coeffs, self.gear, self.rest_heading, right)
 
     def gear_at(self, t: ArrayLike) -> FloatArray:
         """Gear (+1 forward, -1 reverse) of the piece containing each time."""
-        k, _ = self._locate(np.atleast_1d(np.asarray(t, dtype=float)))
+        k, _ = self._locate(_times(t, "FlatTrajectory.gear_at"))
         return self.gear[k]
 
     def states(self, t: ArrayLike, params: ParamsLike | None = None) -> tuple[FloatArray, FloatArray]:
@@ -165,31 +187,45 @@ class FlatTrajectory:
         Through the generated ``flat_to_state`` (eqs 41-42, forward branch); on reverse
         pieces the branch ``theta + pi, v -> -v`` with the torques recomputed by the
         generated ``dynamics`` / ``inverse_dynamics``; at rest instants the exact limits
-        (heading from the first non-vanishing derivative, finite omega and torque).
-        Headings are wrapped to ``(-pi, pi]`` (:func:`flatsim.angles.wrap_angle`).
+        (:func:`flatsim.model.rest_limit`: heading from the first non-vanishing derivative,
+        finite omega and torque). Headings are wrapped to ``(-pi, pi]``
+        (:func:`flatsim.angles.wrap_angle`).
+
+        Raises
+        ------
+        ValueError
+            For empty, non-finite or out-of-range times ``t``, bad ``params``, or a plan
+            whose polynomial overflows float64 there (a state that is not finite).
         """
-        tt = np.atleast_1d(np.asarray(t, dtype=float))
+        tt = _times(t, "FlatTrajectory.states")
         p = model.params_array(params)
         jet = self.eval(tt, order=4)
         scale = max(1.0, float(np.max(np.abs(jet[:, 1]))))
         rest = np.linalg.norm(jet[:, 1], axis=-1) <= REST_TOL * scale
         with np.errstate(invalid="ignore", divide="ignore", over="ignore"):
-            state, torque = model.flat_to_state(jet, p)
+            state, torque = _FLAT_TO_STATE(jet[:, :4], p)
         reverse = (self.gear_at(tt) < 0) & ~rest
         if np.any(reverse):
             state[reverse], torque[reverse] = reverse_branch(state[reverse], torque[reverse], p)
         for i in np.flatnonzero(rest):
             state[i], torque[i] = self._rest_limit(float(tt[i]), p)
         state[:, 2] = wrap_angle(state[:, 2])
+        finite = np.all(np.isfinite(state), axis=1) & np.all(np.isfinite(torque), axis=1)
+        if not np.all(finite):
+            bad = float(tt[np.flatnonzero(~finite)[0]])
+            raise ValueError(
+                f"FlatTrajectory.states: the state at t = {bad} is not finite: the plan's polynomial "
+                f"(degree {self.degree}, duration {self.duration}) overflows float64 there"
+            )
         return state, torque
 
-    def _rest_limit(self, t: float, params: ParamsLike | None) -> tuple[FloatArray, FloatArray]:
+    def _rest_limit(self, t: float, p: FloatArray) -> tuple[FloatArray, FloatArray]:
         """Exact state and torque at a rest instant ``t`` from the local Taylor expansion.
 
-        With ``F'(t + s) = s^k G(s)``, ``G(0) != 0``: the direction of motion is that of
-        ``sign(s)^k G(0)`` on the side the motion continues (after ``t``; before it at
-        ``t = T``), the heading is that direction times the gear, ``omega = G x G' / |G|^2``,
-        ``v = 0`` and the rates follow.
+        The motion continues after ``t`` (before it at ``t = T``): that side and the piece's
+        gear go to :func:`flatsim.model.rest_limit` with every Taylor coefficient of ``F'``
+        (the polynomial is complete); a trajectory constant near ``t`` stands still with
+        ``rest_heading``.
         """
         T = self.duration
         side = -1.0 if t >= T else 1.0
@@ -208,25 +244,11 @@ class FlatTrajectory:
             rows.append(dj / falling(j, j) if j else dj)
         taylor = np.array(rows).reshape(-1, 2)  # (deg, 2)
         scale = max(1.0, float(np.max(np.abs(taylor)))) if len(taylor) else 1.0
-        nonzero = [j for j in range(deg) if np.linalg.norm(taylor[j]) > REST_TOL * scale]
         F = self.eval(np.array([t]), order=0)[0, 0]
-        p = model.params_array(params)
-        if not nonzero:  # the trajectory is constant near t: stand still
-            still = np.array([F[0], F[1], self.rest_heading, 0.0, 0.0])
+        if not any(np.linalg.norm(taylor[j]) > REST_TOL * scale for j in range(1, deg)):
+            still = np.array([F[0], F[1], self.rest_heading, 0.0, 0.0])  # constant near t: stand still
             return still, model.inverse_dynamics(still, np.zeros(2), p)
-        k = nonzero[0]
-        g = taylor[k:]  # Taylor coefficients of G: G(s) = g0 + g1 s + g2 s^2 + ...
-        g = np.vstack([g, np.zeros((3, 2))])
-        sign = side**k
-        G0, G1, G2 = sign * g[0], sign * g[1], sign * 2 * g[2]
-        n2 = G0 @ G0
-        cross01 = G0[0] * G1[1] - G0[1] * G1[0]
-        cross02 = G0[0] * G2[1] - G0[1] * G2[0]
-        omega = cross01 / n2
-        omega_dot = (cross02 * n2 - 2 * cross01 * (G0 @ G1)) / n2**2
-        # |v| = |s|^k |G| on the motion side: v_dot at s = 0 is +-|G0| for k = 1, else 0
-        v_dot = (np.sqrt(n2) if k == 1 else 0.0) * side * gear
-        heading = np.arctan2(gear * G0[1], gear * G0[0])
+        heading, omega, omega_dot, v_dot, _ = model.rest_limit(taylor, 3, side=side, gear=gear, complete=True)
         state = np.array([F[0], F[1], heading, 0.0, omega])
         return state, model.inverse_dynamics(state, np.array([v_dot, omega_dot]), p)
 
