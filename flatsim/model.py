@@ -105,13 +105,13 @@ def params_array(params: ParamsLike | None) -> FloatArray:
         raise ValueError(f"params: expected shape (..., 5) [m, I, b, d, r], got {arr.shape}")
     if not np.all(np.isfinite(arr)):
         bad = _PARAM_NAMES[int(np.flatnonzero(~np.all(np.isfinite(arr.reshape(-1, 5)), axis=0))[0])]
-        raise ValueError(f"params: {bad} must be finite, got {arr[..., _PARAM_NAMES.index(bad)]}")
+        raise ValueError(f"params.{bad} must be finite, got {arr[..., _PARAM_NAMES.index(bad)]}")
     low = arr.reshape(-1, 5).min(axis=0)
     for i, name in enumerate(_PARAM_NAMES):
         if name == "d" and low[i] < 0:
-            raise ValueError(f"params: d must be >= 0, got {low[i]!r}")
+            raise ValueError(f"params.d must be >= 0, got {low[i]!r}")
         if name != "d" and low[i] <= 0:
-            raise ValueError(f"params: {name} must be > 0, got {low[i]!r}")
+            raise ValueError(f"params.{name} must be > 0, got {low[i]!r}")
     return arr
 
 
@@ -320,28 +320,15 @@ def kin_dynamics(state: npt.ArrayLike, inputs: npt.ArrayLike) -> FloatArray:
 
 
 def kin_flat_to_state(flat: npt.ArrayLike) -> tuple[FloatArray, FloatArray]:
-    """Extended kinematic state ``(..., 4)`` and inputs ``(..., 2)`` from ``F, F', F'', ...`` (eq 39).
+    """Extended kinematic state ``(..., 4)`` and inputs ``(..., 2)`` from ``F, F', F''`` (eq 39).
 
-    ``flat`` has shape ``(..., n, 2)``, ``n >= 3``. At rest (``|F'| <= REST_TOL``) the exact
-    limit (:func:`rest_limit`): ``omega`` there needs the row after the first non-zero one.
-
-    Raises
-    ------
-    ValueError
-        For a bad shape, or a rest whose heading or ``omega`` the rows given do not determine.
+    ``flat`` has shape ``(..., n, 2)``, ``n >= 3`` (rows after ``F''`` are ignored). Forward
+    branch ``v = |F'|``; undefined where ``F' = 0`` (NaN): the batched simulation
+    (:mod:`flatsim.sim.references`) fills its rest instants itself. The exact rest limit
+    from longer rows is :func:`rest_limit` (as :func:`flatsim.interop.kinematic_reverse` does).
     """
     f = _jet("flat", flat, 3)
-    rest = _rest_mask(f)
-    if not np.any(rest):
-        return _gen.kin_flat_to_state(f[..., :3, :])
-    with np.errstate(invalid="ignore", divide="ignore"):
-        state, inputs = _gen.kin_flat_to_state(f[..., :3, :])
-    f_flat, state_flat, inputs_flat = f.reshape((-1,) + f.shape[-2:]), state.reshape(-1, 4), inputs.reshape(-1, 2)
-    for i in np.flatnonzero(rest):
-        theta, omega, _, v_dot, _ = rest_limit(taylor_of_rows(f_flat[i]), 2)
-        state_flat[i] = [f_flat[i, 0, 0], f_flat[i, 0, 1], theta, 0.0]
-        inputs_flat[i] = [v_dot, omega]
-    return state_flat.reshape(state.shape), inputs_flat.reshape(inputs.shape)
+    return _gen.kin_flat_to_state(f[..., :3, :])
 
 
 def kin_state_to_flat(state: npt.ArrayLike, inputs: npt.ArrayLike) -> FloatArray:

@@ -49,9 +49,10 @@ def to_time(c_tau: FloatArray, duration: float, sign: float = 1.0) -> FloatArray
     n = np.arange(c_tau.shape[-2])[:, None]
     with np.errstate(all="ignore"):
         out: FloatArray = c_tau / (sign * duration) ** n
-        powers_ok = bool(np.isfinite((duration / 2) ** n[-1, 0]))
+        powers_ok = bool(np.isfinite(np.float64(duration / 2) ** n[-1, 0]))
     tiny = np.finfo(float).tiny
-    if not (powers_ok and np.all(np.isfinite(out)) and not np.any((c_tau != 0) & (np.abs(out) < tiny))):
+    lost = (np.abs(c_tau) >= tiny) & (np.abs(out) < tiny)  # a coefficient that underflowed
+    if not (powers_ok and np.all(np.isfinite(out)) and not np.any(lost)):
         raise ValueError(
             f"duration: {duration!r} s is outside the range where this plan's polynomial (degree "
             f"{c_tau.shape[-2] - 1}) is representable in float64; use a duration closer to the move's scale"

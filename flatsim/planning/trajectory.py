@@ -169,8 +169,9 @@ class FlatTrajectory:
         n = np.arange(self.degree + 1)
         with np.errstate(all="ignore"):
             coeffs, right = self.coeffs / a**n, self.right_coeffs / a**n
-            span = float(np.max(np.diff(self.breaks)) * a / 2) ** self.degree
-        lost = ((self.coeffs != 0) & (np.abs(coeffs) < np.finfo(float).tiny)) | ~np.isfinite(coeffs)
+            span = np.float64(np.max(np.diff(self.breaks)) * a / 2) ** self.degree
+        tiny = np.finfo(float).tiny
+        lost = ((np.abs(self.coeffs) >= tiny) & (np.abs(coeffs) < tiny)) | ~np.isfinite(coeffs)
         if np.any(lost) or not np.all(np.isfinite(right)) or not np.isfinite(span):
             raise ValueError(f"duration: {duration!r} s is outside the range where this plan's polynomial "
                              f"(degree {self.degree}) is representable in float64")
