@@ -178,6 +178,8 @@ def rest_limit(taylor: npt.ArrayLike, level: int = 3, *, side: float = 1.0, gear
         What must be determined: 1 ``theta`` and ``v_dot`` (needs ``G(0)``); 2 also ``omega``
         and ``v_ddot`` (``G'(0)``); 3 also ``omega_dot`` (``G''(0)``).
     side, gear : {+1, -1}
+        ``side`` matters only for odd ``k``; there a non-zero ``taylor[0]`` (an instant near,
+        not at, rest: ``|F'| <= REST_TOL``) overrides it with the side ``F'`` points to.
     complete : bool
         ``taylor`` holds every coefficient (a polynomial): the ones beyond it are zero.
         Otherwise a coefficient that ``level`` needs and ``taylor`` lacks raises.
@@ -212,6 +214,9 @@ def rest_limit(taylor: npt.ArrayLike, level: int = 3, *, side: float = 1.0, gear
             f"{name}: at this rest F^({k + 1}) is the first non-zero derivative, so {missing} depends on "
             f"F^({len(c) + 1}); pass rows F..F^({k + level}) ({k + level + 1} rows), got {len(c) + 1}"
         )
+    along = float(c[0] @ c[k])
+    if k % 2 and along != 0:  # near, not at, rest: the (tiny) F' itself tells arriving from leaving
+        side = math.copysign(1.0, along)
     g = np.vstack([c[k:], np.zeros((3, 2))])
     sign = side**k
     G0, G1, G2 = sign * g[0], sign * g[1], sign * 2 * g[2]  # G(0), G'(0), G''(0) on the motion side

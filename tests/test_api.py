@@ -169,3 +169,14 @@ def test_params_is_positional_or_keyword_everywhere():
     a = pl.rest_to_rest((0, 0, 0), (1, 0.5, 0), None, RobotParams(m=20.0), limits={"torque": 0.01})
     b = pl.rest_to_rest((0, 0, 0), (1, 0.5, 0), None, params=RobotParams(m=20.0), limits={"torque": 0.01})
     assert a.duration == b.duration
+
+
+def test_near_rest_instants_keep_the_direction_of_motion():
+    # 1 us from either end of Table 4 |F'| ~ 1e-13 < REST_TOL: the limit is used, and it must be on the
+    # side the robot actually is (arriving at T, leaving at 0): heading within ~1e-6 of 0, never pi
+    traj = pl.rest_to_rest((0, 0, 0), (1.5, 0.5, 0), 15.0)
+    t = np.array([1e-6, 15.0 - 1e-6])
+    state, _ = traj.states(t)
+    assert np.all(np.abs(state[:, 2]) < 1e-5)
+    x, _ = interop.rest_to_rest((0, 0, 0), (1.5, 0.5, 0), 15.0).eval(t)
+    np.testing.assert_allclose(x[2], state[:, 2], atol=1e-12)
