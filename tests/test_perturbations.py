@@ -30,12 +30,16 @@ def test_perturbations_off_reproduce_the_nominal_run_exactly():
             np.testing.assert_array_equal(st, b.states[variant][robot])
 
 
-def test_constant_disturbance_gives_the_predicted_steady_state_error():
-    """Leader held at the origin, equal wheel torques d pushing forward.
+def test_constant_disturbance_is_rejected_by_the_measured_speed_law():
+    """Leader held at the origin, equal wheel torques d pushing forward: no standing error.
 
-    The inner loop turns d into an acceleration a = 2 d / (m r), so the speed settles
-    a / k_v above the compensator's; eqs 51 and 55 then hold the robot ahead of its
-    reference by e = rho1 a / (rho0 k_v) (the error ODE with that constant input).
+    The disturbance is an acceleration a = 2 d / (m r) along the heading. The flatness law
+    feeds back the measured speed v (u_bar = -rho1 v - rho0 x), and the inner loop drives
+    v_dot = u_bar + k_v (v_c - v) + a with the compensator v_c' = u_bar. So w = v_c - v obeys
+    w' = -k_v w - a, and x'' + rho1 x' + rho0 x = k_v w + a = a exp(-k_v t) from rest. For
+    rho0 = 2, rho1 = 3, k_v = 20 the solution is
+    x(t) = a / 342 (18 exp(-t) - 19 exp(-2 t) + exp(-20 t)) -> 0: the compensator integrates
+    the disturbance away (the compensator-speed variant of the law kept rho1 a / (rho0 k_v)).
     """
     d, rho0, rho1, k_v = 0.01, 2.0, 3.0, 20.0
     sc = from_mapping({
@@ -47,7 +51,13 @@ def test_constant_disturbance_gives_the_predicted_steady_state_error():
     r = simulate.run(sc)
     p = sc.params
     a = 2 * d / (p.m * p.r)
-    np.testing.assert_allclose(r.states["leader"][-1, :3], [rho1 * a / (rho0 * k_v), 0.0, 0.0], atol=1e-9)
+    t = r.time
+    x = a / 342 * (18 * np.exp(-t) - 19 * np.exp(-2 * t) + np.exp(-20 * t))
+    st = r.states["leader"]
+    assert np.max(np.abs(x)) > 1e-4  # the disturbance does push the robot
+    np.testing.assert_allclose(st[:, 0], x, rtol=0, atol=1e-9)
+    np.testing.assert_allclose(st[:, 1:3], 0.0, atol=1e-12)
+    assert abs(st[-1, 0]) < 1e-9
 
 
 def test_seeded_perturbations_are_reproducible_across_backends():
@@ -118,7 +128,9 @@ def test_followers_receive_the_leader_state_delay_seconds_late():
 
 def test_delay_and_noise_agree_across_backends():
     """A team started in formation on its plan (the thesis start spins the followers, and a
-    spinning robot amplifies rounding differences beyond 1e-9)."""
+    spinning robot amplifies rounding differences beyond 1e-9). 1e-8: the followers wait
+    0.1 s at rest for the delayed broadcast while pose noise drives the eq 38 inverse at
+    v ~ eps, whose yaw command is 1/eps^2 sensitive to the measured speed (2.3e-9 measured)."""
     leader = {"start": [0.0, 0.0, float(np.arctan2(0.5, 1.5))], "goal": [1.5, 0.5, 0.0],
               "flatness": {"rho0_x": 2.0, "rho1_x": 1.0, "rho0_y": 9.0, "rho1_y": 6.0}}
     sc = formation(2, "wedge", controller=["flatness", "pid"], duration=2.0, leader=leader, plant="torque",
@@ -126,4 +138,4 @@ def test_delay_and_noise_agree_across_backends():
     a, b = simulate.run(sc), simulate.run(sc, backend="numpy")
     for variant in sc.controllers:
         for robot in a.states[variant]:
-            np.testing.assert_allclose(a.states[variant][robot], b.states[variant][robot], rtol=0, atol=1e-9)
+            np.testing.assert_allclose(a.states[variant][robot], b.states[variant][robot], rtol=0, atol=1e-8)

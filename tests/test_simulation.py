@@ -116,17 +116,23 @@ def _thesis_mapping() -> dict:
 
 
 def test_pid_law_forms():
-    """Eq 68 as printed commands zero speed at zero error; the corrected form the reference speed."""
+    """At zero error eq 68 as printed commands nothing; the corrected form the unicycle inputs
+    of eq 39 on the reference: on a circle of radius 2 m at 0.3 m/s, v = 0.3 m/s and
+    omega = v / R = 0.15 rad/s (whatever the parent's yaw rate)."""
     B = NumpyBackend()
     one = np.ones(1)
     pose = [0 * one, 0 * one, 0 * one]
-    ref = [[0 * one, 0 * one], [0.3 * one, 0 * one]]
+    ref = [[0 * one, 0 * one], [0.3 * one, 0 * one], [0 * one, 0.3**2 / 2 * one]]
     gains = dict(zip(control.PID_GAINS, [5 * one, 0.2 * one, -0.2 * one, 10 * one, 0.2 * one, 1 * one], strict=True))
-    args = (B, pose, ref, 0.3 * one, 0.1 * one, [0 * one, 0 * one], [0 * one, 0 * one], gains, 100 * one)
-    printed = control.pid_law(*args, one)
-    corrected = control.pid_law(*args, 0 * one)
+    args = (B, pose, ref, 0.3 * one, [0 * one, 0 * one], [0 * one, 0 * one], gains, 100 * one)
+    printed = control.pid_law(*args, one, 0 * one)
+    corrected = control.pid_law(*args, 0 * one, 0 * one)
     assert printed.v[0] == 0 and printed.omega[0] == 0
-    assert corrected.v[0] == pytest.approx(0.3) and corrected.omega[0] == pytest.approx(0.1)
+    assert corrected.v[0] == pytest.approx(0.3, abs=1e-15) and corrected.omega[0] == pytest.approx(0.15, abs=1e-15)
+    # at rest the regularised reference heading rate is 0, not 0/0
+    still = control.pid_law(B, pose, [[0 * one, 0 * one], [0 * one, 0 * one], [one, one]], 0 * one,
+                            *args[4:], 0 * one, 0.01 * one)
+    assert still.v[0] == 0 and still.omega[0] == 0
 
 
 def test_settling_time_of_an_exponential():

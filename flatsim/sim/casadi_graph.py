@@ -11,7 +11,7 @@ from typing import TYPE_CHECKING
 
 from flatsim.backend import CasadiBackend, CasadiExpr
 from flatsim.sim.closed_loop import ClosedLoop, robot_rates
-from flatsim.sim.layout import BC, EXO, NOMINAL, STATE, P
+from flatsim.sim.layout import BC, EXO, NOMINAL, STATE, N, P
 from flatsim.sim.references import follower_reference
 
 if TYPE_CHECKING:
@@ -22,7 +22,7 @@ if TYPE_CHECKING:
 
 def casadi_rate(loop: ClosedLoop) -> ca.Function:
     """``closed_loop_rate(X (n_state, n), plan (8, 1), nominal (6, n_ol), exo (6, n_exo)[,
-    delayed (13, n_lead)]) -> (X', aux)``, robots as columns."""
+    delayed (BC.size, n_lead)]) -> (X', aux)``, robots as columns."""
     import casadi as ca
 
     B = CasadiBackend()
@@ -34,11 +34,11 @@ def casadi_rate(loop: ClosedLoop) -> ca.Function:
     p = ca.SX.sym("p", P.size)
     pc: list[CasadiExpr] = [p[i] for i in range(P.size)]
 
-    def robot_functions(name: str, source: CasadiExpr, ref: Rows, lead_speed: CasadiExpr,
-                        lead_rate: CasadiExpr) -> dict[bool, ca.Function]:
+    def robot_functions(name: str, source: CasadiExpr, ref: Rows, frame: list[CasadiExpr] | None,
+                        lead_speed: CasadiExpr) -> dict[bool, ca.Function]:
         """``{has_children: Function}``: robots nobody follows need no broadcast, and CasADi
         drops what only the broadcast used (the input rates, the reference jerk)."""
-        rates, aux, bc = robot_rates(B, [x[i] for i in range(len(STATE))], ref, lead_speed, lead_rate,
+        rates, aux, bc = robot_rates(B, [x[i] for i in range(len(STATE))], ref, frame, lead_speed,
                                      [nom[i] for i in range(len(NOMINAL))], [exo[i] for i in range(len(EXO))],
                                      pc, ca.SX(loop.epsilon), ca.SX(loop.pid_filter), laws, plant)
         # the inlined generated maps each build their own sin/cos of the same angles:
@@ -48,14 +48,14 @@ def casadi_rate(loop: ClosedLoop) -> ca.Function:
         return {True: ca.Function(f"{name}_parent", ins, outs),
                 False: ca.Function(f"{name}_leaf", ins, outs[:2])}
 
-    plan = ca.SX.sym("plan", 8)
-    leader = robot_functions("leader_rates", plan, [[plan[2 * r], plan[2 * r + 1]] for r in range(4)],
-                             ca.SX(0), ca.SX(0))
+    plan = ca.SX.sym("plan", 10)  # rows F_d..F_d^(4) of the plan
+    leader = robot_functions("leader_rates", plan, [[plan[2 * r], plan[2 * r + 1]] for r in range(5)],
+                             None, ca.SX(0))
     parent_bc = ca.SX.sym("parent", BC.size)
     pbc: list[CasadiExpr] = [parent_bc[k] for k in range(BC.size)]
     l, phi = pc[P.l_phi]  # noqa: E741 (the dissertation's l)
-    follower = robot_functions("follower_rates", parent_bc, follower_reference(B, pbc, l, phi),
-                               pbc[BC.speed], pbc[BC.theta_dot])
+    ref, frame = follower_reference(B, pbc, l, phi, pc[P.follow_reference])
+    follower = robot_functions("follower_rates", parent_bc, ref, frame, pbc[BC.speed])
 
     n, n_ol = team.n, max(1, len(team.open_loop))
     n_exo = team.n if loop.perturbations.random else 1
@@ -76,7 +76,8 @@ def casadi_rate(loop: ClosedLoop) -> ca.Function:
         s = g.robots
         n_s = s.stop - s.start
         if g.level == 0:
-            fn, source = leader[g.has_children], ca.repmat(PLAN, 1, n_s)
+            plan_snap = NOM[N.plan_snap.start : N.plan_snap.stop, 0]
+            fn, source = leader[g.has_children], ca.repmat(ca.vertcat(PLAN, plan_snap), 1, n_s)
         else:
             # an MX (for untyped arguments casadi's stub picks its Sparsity overload of horzcat)
             broadcasts: CasadiExpr = ca.horzcat(*bcs)

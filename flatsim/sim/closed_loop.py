@@ -19,7 +19,7 @@ from flatsim import control
 from flatsim.backend import NumpyBackend
 from flatsim.control import FLAT_GAINS, PID_GAINS
 from flatsim.scenarios import Perturbations, Scenario
-from flatsim.sim.layout import AUX, BC, EXO, LAW_NAMES, NOMINAL, STATE, E, P, S
+from flatsim.sim.layout import AUX, BC, EXO, LAW_NAMES, NOMINAL, STATE, E, N, P, S
 from flatsim.sim.plant import Plant, inner_loop_torques, plant_for, wheel_torques
 from flatsim.sim.references import follower_reference
 from flatsim.sim.team import Team, build_team
@@ -71,17 +71,23 @@ def laws_of(kinds: npt.NDArray[np.int_]) -> frozenset[str]:
     return frozenset(LAW_NAMES[int(k)] for k in np.unique(kinds))
 
 
-def robot_rates(B: Backend, X: Cols, ref: Rows, lead_speed: Col, lead_rate: Col, nominal: Cols, exo: Cols,
+def robot_rates(B: Backend, X: Cols, ref: Rows, frame: Cols | None, lead_speed: Col, nominal: Cols, exo: Cols,
                 params: Cols, eps: Col, n_filter: Col, laws: frozenset[str], plant: Plant) -> tuple[Cols, Cols, Cols]:
     """Closed-loop rates of a set of robots with known references (columns, any backend).
 
-    ``X`` the state columns (:data:`STATE`), ``ref`` rows ``F_ref..F_ref'''``, ``nominal``
+    ``X`` the state columns (:data:`STATE`), ``ref`` rows ``F_ref..F_ref'''`` and ``frame``
+    the heading jet they were built with (``None`` for leaders, which relay their own
+    motion as the reference their ``follow = "reference"`` descendants rest on),
+    ``lead_speed`` the parent's broadcast speed (eq 68 as printed), ``nominal``
     the :data:`NOMINAL` open-loop signals, ``exo`` the :data:`EXO` columns (wheel
     disturbance torques, then the noise on ``x, y, theta, v`` that the controller
     measures), ``params`` the columns of the parameter layout :data:`P`; the kind masks
     blend the laws in ``laws`` (only those are built). On the torque plant the laws' speed
     and yaw-rate commands go through the inner loop of
-    :func:`flatsim.sim.plant.inner_loop_torques`.
+    :func:`flatsim.sim.plant.inner_loop_torques`; the flatness law then feeds back the
+    *measured* speed ``v`` (the compensator state ``v_c`` of eq 37 becomes the inner loop's
+    speed command, ``v_dot = u_bar + k_v (v_c - v)``, which makes ``v_c - v`` an integral of
+    any unmodelled acceleration: a constant wheel torque leaves no steady position error).
     Returns ``(rates, aux, broadcast)`` (:data:`STATE`, :data:`AUX`, :data:`BC` columns).
     """
     m_ol, m_fl, m_pid = params[P.masks]
@@ -90,35 +96,45 @@ def robot_rates(B: Backend, X: Cols, ref: Rows, lead_speed: Col, lead_rate: Col,
     noise = exo[E.noise_pose]
     pose = [X[i] + noise[i] for i in range(3)] if plant.noisy else X[S.pose]
     v_c = X[S.v_c]
+    # the speed the flatness law feeds back: on the kinematic plant the compensator state of
+    # eq 37 *is* the robot's speed; on the torque plant the robot's measured speed (the
+    # compensator state is then the controller's internal speed command for the inner loop)
+    v_meas = v_c if plant.kind == "kinematic" else (X[S.v] + exo[E.noise_speed] if plant.noisy else X[S.v])
     zero = B.zeros_like(X[0])
-    v_cmd, omega, u_bar, u_bar_dot, omega_dot = zero, zero, zero, zero, zero
+    v_cmd, omega, u_bar, u_bar_dot, omega_dot, omega_ddot = zero, zero, zero, zero, zero, zero
     d_int, d_filt = [zero, zero], [zero, zero]
     rx, ry = ref[0][0], ref[0][1]
     if "flatness" in laws:
         gains = dict(zip(FLAT_GAINS, params[P.flat_gains], strict=True))
-        fo = control.flatness_law(B, pose, v_c, ref, gains, eps)
+        fo = control.flatness_law(B, pose, v_meas, ref, gains, eps)
         v_cmd, omega, u_bar = m_fl * v_c, m_fl * fo.omega, m_fl * fo.u_bar
-        u_bar_dot, omega_dot = m_fl * fo.u_bar_dot, m_fl * fo.omega_dot
+        u_bar_dot, omega_dot, omega_ddot = m_fl * fo.u_bar_dot, m_fl * fo.omega_dot, m_fl * fo.omega_ddot
     if "pid" in laws:
         gains = dict(zip(PID_GAINS, params[P.pid_gains], strict=True))
-        po = control.pid_law(B, pose, ref, lead_speed, lead_rate, X[S.integral], X[S.filt], gains, n_filter,
-                             params[P.printed])
+        po = control.pid_law(B, pose, ref, lead_speed, X[S.integral], X[S.filt], gains, n_filter,
+                             params[P.printed], eps)
         v_cmd, omega = v_cmd + m_pid * po.v, omega + m_pid * po.omega
         d_int = [m_pid * e for e in po.integral_dot]
         d_filt = [m_pid * e for e in po.filter_dot]
     if "open_loop" in laws:
-        nv, nw, nu, nwd, nrx, nry = nominal
+        nv, nw, nu, nwd, nrx, nry = nominal[N.open_loop]
         v_cmd, omega, u_bar = v_cmd + m_ol * nv, omega + m_ol * nw, u_bar + m_ol * nu
         omega_dot = omega_dot + m_ol * nwd
         rx, ry = m_ol * nrx + (1 - m_ol) * rx, m_ol * nry + (1 - m_ol) * ry
-    rows, head = control.broadcast(B, pose, v_cmd, u_bar, omega, u_bar_dot, omega_dot)
+    # the speed a robot reports: the measured one where the flatness law feeds it back
+    v_bc = v_cmd if plant.kind == "kinematic" or "flatness" not in laws else v_cmd + m_fl * (v_meas - v_c)
+    rows, head = control.broadcast(B, pose, v_bc, u_bar, omega, u_bar_dot, omega_dot, omega_ddot)
+    if frame is None:  # a leader: its reference for the descendants is its own motion
+        relay_rows, relay_frame = rows, head
+    else:
+        relay_rows, relay_frame = ref, frame
     controller_rates = [m_fl * u_bar, *d_int, *d_filt]
     if plant.kind == "kinematic":
         c, s = B.cos(X[2]), B.sin(X[2])
         rates = [v_cmd * c, v_cmd * s, omega, zero, zero, *controller_rates]
         aux = [v_cmd, omega, rx, ry, zero, zero]
     else:
-        measured = [*pose, X[S.v] + exo[E.noise_speed] if plant.noisy else X[S.v], X[S.omega]]
+        measured = [*pose, v_meas, X[S.omega]]
         nominal_params = [B.full_like(X[0], v) for v in plant.nominal]
         command = inner_loop_torques(B, nominal_params, measured, v_cmd, omega, u_bar, omega_dot, plant.inner_gains)
         tau = wheel_torques(B, plant, X[S.body], command, exo)
@@ -127,7 +143,8 @@ def robot_rates(B: Backend, X: Cols, ref: Rows, lead_speed: Col, lead_rate: Col,
         applied = [B.clip(t, -plant.torque_limit, plant.torque_limit) for t in command] \
             if plant.torque_limit is not None else command
         aux = [X[S.v], X[S.omega], rx, ry, *applied]
-    return rates, aux, [*rows[0], *rows[1], *rows[2], *rows[3], *head, v_cmd]
+    bc = [*[c for row in rows for c in row], *head, v_bc, *[c for row in relay_rows[:4] for c in row], *relay_frame]
+    return rates, aux, bc
 
 
 def closed_loop_rate(B: Backend, loop: ClosedLoop, X: Cols, plan_rows: Rows, nominal: Cols, exo: Cols,
@@ -143,6 +160,7 @@ def closed_loop_rate(B: Backend, loop: ClosedLoop, X: Cols, plan_rows: Rows, nom
     """
     team = loop.team
     n = team.n
+    snap = [c[0] for c in nominal[N.plan_snap]]
     nominal = [B.scatter(c, team.open_loop, n) for c in nominal]
     Pm = team.param_matrix()
     rates_parts: list[Cols] = []
@@ -154,15 +172,16 @@ def closed_loop_rate(B: Backend, loop: ClosedLoop, X: Cols, plan_rows: Rows, nom
         Ps = [Pm[:, k][s] for k in range(P.size)]
         if g.level == 0:
             ref = [[B.full(n_s, plan_rows[r][0]), B.full(n_s, plan_rows[r][1])] for r in range(4)]
-            lead_speed = lead_rate = B.full(n_s, 0.0)
+            ref.append([B.full(n_s, snap[0]), B.full(n_s, snap[1])])
+            frame, lead_speed = None, B.full(n_s, 0.0)
         else:
             bc = [B.gather(B.concat([part[k] for part in bc_parts]), team.parent[s]) for k in range(BC.size)]
             l, phi = Ps[P.l_phi]  # noqa: E741 (the dissertation's l)
-            ref = follower_reference(B, bc, l, phi)
-            lead_speed, lead_rate = bc[BC.speed], bc[BC.theta_dot]
+            ref, frame = follower_reference(B, bc, l, phi, Ps[P.follow_reference])
+            lead_speed = bc[BC.speed]
         exo_s = [c[s] if len(c) == n else B.full(n_s, c[0]) for c in exo]
         rates, aux, bc_s = robot_rates(
-            B, [c[s] for c in X], ref, lead_speed, lead_rate, [c[s] for c in nominal], exo_s, Ps,
+            B, [c[s] for c in X], ref, frame, lead_speed, [c[s] for c in nominal], exo_s, Ps,
             B.full(n_s, loop.epsilon), B.full(n_s, loop.pid_filter), laws_of(team.kind[s]), loop.plant,
         )
         rates_parts.append(rates)

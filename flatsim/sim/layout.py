@@ -61,6 +61,7 @@ _P_NAMES, _P = _names(
     ("pid_gains", PID_GAINS),
     ("printed", ("printed",)),
     ("l_phi", ("l", "phi")),
+    ("follow_reference", ("follow_reference",)),
 )
 
 
@@ -70,7 +71,9 @@ class ParamLayout:
     ``masks`` one 0/1 column per controller kind (open loop, flatness, PID) that blends
     the laws; ``flat_gains`` in :data:`flatsim.control.FLAT_GAINS` order; ``pid_gains`` in
     :data:`flatsim.control.PID_GAINS` order; ``printed`` 1 for eq 68 as printed; ``l_phi``
-    the formation geometry ``(l, phi)`` of eq 27.
+    the formation geometry ``(l, phi)`` of eq 27; ``follow_reference`` 1 for a follower whose
+    reference is built on its parent's broadcast *reference* (``follow = "reference"``), 0 on
+    its parent's pose (``follow = "pose"``, the dissertation's scheme).
     """
 
     names: Final[tuple[str, ...]] = _P_NAMES
@@ -79,6 +82,7 @@ class ParamLayout:
     pid_gains: Final[slice] = _P["pid_gains"]
     printed: Final[int] = _P["printed"].start
     l_phi: Final[slice] = _P["l_phi"]
+    follow_reference: Final[int] = _P["follow_reference"].start
 
     @property
     def size(self) -> int:
@@ -91,18 +95,32 @@ _BC_NAMES, _BC = _names(
     ("flat", ("x", "y", "x_dot", "y_dot", "x_ddot", "y_ddot", "x_dddot", "y_dddot")),
     ("heading", ("theta", "theta_dot", "theta_ddot", "theta_dddot")),
     ("speed", ("v",)),
+    ("ref_flat", ("ref_x", "ref_y", "ref_x_dot", "ref_y_dot", "ref_x_ddot", "ref_y_ddot", "ref_x_dddot",
+                  "ref_y_dddot")),
+    ("ref_heading", ("frame_theta", "frame_theta_dot", "frame_theta_ddot", "frame_theta_dddot")),
 )
 
 
 class BroadcastLayout:
-    """Named parts of a robot's broadcast: flat jet ``F..F'''`` as ``(x, y)`` pairs, heading
-    jet ``theta..theta'''`` and the commanded speed."""
+    """Named parts of a robot's broadcast.
+
+    Its own motion: flat jet ``F..F'''`` as ``(x, y)`` pairs (``flat``), heading jet
+    ``theta..theta'''`` (``heading``) and speed (``speed``: the measured speed for the
+    flatness law on the torque plant, else the commanded one). Its reference, relayed for
+    children with ``follow = "reference"``: the rows ``F_ref..F_ref'''`` (``ref_flat``) and
+    the heading jet of the frame they were built in (``ref_heading``). A leader relays its
+    own measured jets (so every relayed reference rests on the leader's pose); a follower
+    its reference and the frame heading it built it with (its parent's heading jet under
+    ``follow = "pose"``, its parent's ``ref_heading`` under ``"reference"``).
+    """
 
     names: Final[tuple[str, ...]] = _BC_NAMES
     flat: Final[slice] = _BC["flat"]
     heading: Final[slice] = _BC["heading"]
     theta_dot: Final[int] = _BC["heading"].start + 1
     speed: Final[int] = _BC["speed"].start
+    ref_flat: Final[slice] = _BC["ref_flat"]
+    ref_heading: Final[slice] = _BC["ref_heading"]
 
     @property
     def size(self) -> int:
@@ -141,6 +159,18 @@ class ExoLayout:
 
 E = ExoLayout()
 
-#: the six signals of an open-loop robot: nominal ``[v, omega, u_bar, omega_dot]`` and its
-#: reference position ``[x_ref, y_ref]``
-NOMINAL = ("v", "omega", "u_bar", "omega_dot", "x_ref", "y_ref")
+#: signals precomputed along the plan, one row per open-loop robot (at least one row): the
+#: robot's nominal ``[v, omega, u_bar, omega_dot]`` and reference position ``[x_ref, y_ref]``,
+#: then the plan's snap ``F_d^(4)`` (the same in every row; the leaders' law needs it for the
+#: heading jerk it broadcasts, :func:`flatsim.control.heading_jerk`)
+NOMINAL = ("v", "omega", "u_bar", "omega_dot", "x_ref", "y_ref", "plan_snap_x", "plan_snap_y")
+
+
+class NominalLayout:
+    """Named parts of :data:`NOMINAL`."""
+
+    open_loop: Final[slice] = slice(0, 6)
+    plan_snap: Final[slice] = slice(6, 8)
+
+
+N = NominalLayout()

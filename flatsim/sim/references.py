@@ -16,7 +16,7 @@ import numpy.typing as npt
 from flatsim import model
 from flatsim.planning import FlatTrajectory, plan_between
 from flatsim.scenarios import Scenario
-from flatsim.sim.layout import BC, NOMINAL
+from flatsim.sim.layout import BC, NOMINAL, N
 from flatsim.sim.team import Team
 
 if TYPE_CHECKING:
@@ -83,28 +83,42 @@ def open_loop_signals(team: Team, traj: FlatTrajectory, t: FloatArray, params: R
 
     Leaders: the plan's own inputs (rest limits exact). Followers: the inputs along their
     reference built by eqs 28-30 on the *planned* leader motion (no robot measures
-    anything in open loop).
+    anything in open loop). Every row also holds the plan's snap (:data:`NOMINAL`).
     """
     out = np.zeros((len(t), max(1, len(team.open_loop)), len(NOMINAL)))
     state, torque = traj.states(t, params)
     rate = model.dynamics(state, torque, params)
     leader_nominal = np.column_stack([state[:, 3], state[:, 4], rate[:, 3], rate[:, 4]])
-    rows = traj.eval(t, order=3)
+    rows = traj.eval(t, order=4)
+    out[:, :, N.plan_snap] = rows[:, None, 4]
+    rows = rows[:, :4]
     heading = heading_jet(state, rate)
     for j, i in enumerate(team.open_loop):
         if team.parent[i] < 0:
             out[:, j, :4] = leader_nominal
-            out[:, j, 4:] = rows[:, 0]
+            out[:, j, 4:6] = rows[:, 0]
         else:
             ref = model.formation_reference(rows, heading, team.l_phi[i])
             out[:, j, :4] = nominal_inputs(ref)
-            out[:, j, 4:] = ref[:, 0]
+            out[:, j, 4:6] = ref[:, 0]
     return out
 
 
-def follower_reference(B: Backend, parent_bc: Cols, l: Col, phi: Col) -> Rows:  # noqa: E741 (the dissertation's l)
-    """Reference rows ``F_ref..F_ref'''`` of followers from their parents' broadcasts (eqs 28-30)."""
-    flat = parent_bc[BC.flat]
+def follower_reference(B: Backend, parent_bc: Cols, l: Col, phi: Col, follow_reference: Col  # noqa: E741
+                       ) -> tuple[Rows, Cols]:
+    """Reference rows ``F_ref..F_ref'''`` of followers from their parents' broadcasts (eqs 28-30),
+    and the heading jet of the frame they are built in.
+
+    ``follow_reference`` (column of 0/1) selects what the reference rests on: 0, the parent's
+    own motion (its flat jet and heading jet: the dissertation's leader-follower scheme); 1,
+    the parent's broadcast *reference* and frame heading (:data:`BC` ``ref_flat``,
+    ``ref_heading``), so that down a chain every reference is the leader's measured pose
+    plus the composed offsets, rotated with the leader's heading.
+    """
+    m = follow_reference
+    own, relayed = parent_bc[BC.flat], parent_bc[BC.ref_flat]
+    flat = [m * relayed[k] + (1 - m) * own[k] for k in range(len(own))]
+    frame = [m * r + (1 - m) * o for r, o in zip(parent_bc[BC.ref_heading], parent_bc[BC.heading], strict=True)]
     rows = [[flat[2 * r], flat[2 * r + 1]] for r in range(4)]
-    ref: Rows = B.call("formation_reference", rows, parent_bc[BC.heading], [l, phi])
-    return ref
+    ref: Rows = B.call("formation_reference", rows, frame, [l, phi])
+    return ref, frame

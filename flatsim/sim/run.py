@@ -18,7 +18,7 @@ from flatsim.scenarios import load as load_scenario
 from flatsim.sim.closed_loop import ClosedLoop, initial_state, laws_of, numpy_rate, robot_rates
 from flatsim.sim.exogenous import Exogenous
 from flatsim.sim.integrators import integrate_casadi, integrate_numpy
-from flatsim.sim.layout import BC, EXO, KIND_PID, NOMINAL, A, S
+from flatsim.sim.layout import BC, EXO, KIND_PID, NOMINAL, A, N, S
 from flatsim.sim.references import open_loop_signals, plan_for
 from flatsim.sim.team import Team
 
@@ -128,6 +128,7 @@ def delayed_leader_broadcast(sc: Scenario, loop: ClosedLoop, X0: FloatArray, pla
     Pm = np.tile(lead.param_matrix(), (n_t, 1))
     steps = plan_jets[::2]
     ref = [[np.repeat(steps[:, r, i], n_l) for i in range(2)] for r in range(4)]
+    ref.append([np.repeat(nominal[::2, 0, N.plan_snap.start + i], n_l) for i in range(2)])
     nom = np.zeros((n_t, n_l, len(NOMINAL)))
     nom[:, lead.open_loop] = nominal[::2][:, : len(lead.open_loop)]
     exo = np.broadcast_to(Exogenous(lead_loop.perturbations, h, n_l).stages(0, n_t)[0], (n_t, n_l, len(EXO)))
@@ -136,7 +137,7 @@ def delayed_leader_broadcast(sc: Scenario, loop: ClosedLoop, X0: FloatArray, pla
         return [a[..., k].reshape(-1) for k in range(a.shape[-1])]
 
     zero = np.zeros(n_t * n_l)
-    _, _, bc = robot_rates(B, columns(rec.X), ref, zero, zero, columns(nom), columns(exo), columns(Pm),
+    _, _, bc = robot_rates(B, columns(rec.X), ref, None, zero, columns(nom), columns(exo), columns(Pm),
                            np.full(n_t * n_l, sc.epsilon), np.full(n_t * n_l, sc.pid_filter), laws_of(lead.kind),
                            lead_loop.plant)
     history = np.stack([np.broadcast_to(c, (n_t * n_l,)) for c in bc], axis=-1).reshape(n_t, n_l, BC.size)

@@ -47,6 +47,7 @@ class Team:
     pid_gains: FloatArray  # (n, 6) in PID_GAINS order
     printed: FloatArray
     start: FloatArray
+    follow_reference: FloatArray  # 1.0 where a follower builds its reference on its parent's reference
 
     @property
     def n(self) -> int:
@@ -60,6 +61,7 @@ class Team:
         out[:, P.pid_gains] = self.pid_gains
         out[:, P.printed] = self.printed
         out[:, P.l_phi] = self.l_phi
+        out[:, P.follow_reference] = self.follow_reference
         return out
 
     @property
@@ -93,7 +95,7 @@ def build_team(scenario: Scenario) -> Team:
                     if depth[name] == level and has_children[name] == parents_first:
                         rows.append((level, variant, name))
     position = {(v, n): i for i, (_, v, n) in enumerate(rows)}
-    kind, parent, l_phi, fg, pg, printed, start = [], [], [], [], [], [], []
+    kind, parent, l_phi, fg, pg, printed, start, follow = [], [], [], [], [], [], [], []
     for _, variant, name in rows:
         if name == "leader":
             k = KIND_OPEN_LOOP if variant == "open_loop" else _KINDS[scenario.leader.controller]
@@ -102,6 +104,7 @@ def build_team(scenario: Scenario) -> Team:
             l_phi.append((0.0, 0.0))
             pid = {}
             start.append(scenario.leader.start)
+            follow.append(0.0)
         else:
             f = by_name[name]
             k = _KINDS[variant]
@@ -109,6 +112,7 @@ def build_team(scenario: Scenario) -> Team:
             parent.append(position[(variant, parent_of[name])])
             l_phi.append((f.l, f.phi))
             start.append(f.start)
+            follow.append(1.0 if f.follow == "reference" else 0.0)
         kind.append(k)
         fg.append([gains.get(g, 0.0) for g in FLAT_GAINS])
         pg.append([pid.get(g, 0.0) for g in PID_GAINS])
@@ -131,4 +135,5 @@ def build_team(scenario: Scenario) -> Team:
         pid_gains=np.array(pg, dtype=float),
         printed=np.array(printed),
         start=np.array(start, dtype=float),
+        follow_reference=np.array(follow, dtype=float),
     )
