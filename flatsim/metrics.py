@@ -1,8 +1,17 @@
 """Tracking and formation metrics (dissertation chapter 5, Table 6).
 
 Per robot and controller: the position tracking error ``|p - p_ref|``; for followers the
-separation-distance error ``l - l_ref`` and the bearing error ``phi - phi_ref`` (wrapped
-to ``(-pi, pi]``), both measured with eq 27 in the convention that inverts eq 28.
+separation-distance error ``l_ref - l`` and the bearing error ``phi_ref - phi`` (wrapped
+to ``(-pi, pi]``), with ``(l, phi)`` measured by eq 27 (in the convention that inverts
+eq 28) on the simulated poses of the follower and its parent. The sign is eq 49's,
+*reference minus measured*, the one the dissertation's own Table 6 uses (its flatness row
+reads 0.018 > 0 only as ``l_ref - l``): a positive distance error is a follower closer
+to its parent than wanted.
+
+Settling times use an absolute band tied to the task, not a fraction of the initial error
+alone (which is meaningless when that error is tiny): the error settles once it stays
+within ``max(2 % of |initial error|, floor)``, the floor :data:`SETTLING_FLOOR` 1 mm for
+distances and positions, 1 mrad for bearings.
 """
 
 from __future__ import annotations
@@ -19,13 +28,19 @@ from flatsim.model import FloatArray
 if TYPE_CHECKING:
     from flatsim.sim.run import Result
 
+#: fraction of the initial error that bounds the settling band
+SETTLING_FRACTION = 0.02
+#: absolute floor of the settling band by kind of error: m for distances, rad for bearings
+SETTLING_FLOOR = {"distance": 1e-3, "bearing": 1e-3}
 
-def settling_time(time: FloatArray, error: FloatArray, fraction: float = 0.02) -> float | None:
-    """First time after which ``|error|`` stays within ``fraction`` of ``|error[0]|``.
 
-    ``0.0`` if the initial error is zero and stays zero; ``None`` if it never settles.
+def settling_time(time: FloatArray, error: FloatArray, fraction: float = SETTLING_FRACTION,
+                  floor: float = 0.0) -> float | None:
+    """First time after which ``|error|`` stays within ``max(fraction |error[0]|, floor)``.
+
+    ``0.0`` if it never leaves the band; ``None`` if it is outside the band at the end.
     """
-    bound = fraction * abs(float(error[0]))
+    bound = settling_band(error, fraction, floor)
     outside = np.flatnonzero(np.abs(error) > bound)
     if len(outside) == 0:
         return 0.0
@@ -34,8 +49,14 @@ def settling_time(time: FloatArray, error: FloatArray, fraction: float = 0.02) -
     return float(time[outside[-1] + 1])
 
 
-def summary(time: FloatArray, error: FloatArray, settle: bool = True) -> dict[str, float | None]:
-    """``{min, max, rms, final[, initial, settling_time]}`` of a signed or unsigned error."""
+def settling_band(error: FloatArray, fraction: float = SETTLING_FRACTION, floor: float = 0.0) -> float:
+    """The settling band ``max(fraction |error[0]|, floor)`` of :func:`settling_time`."""
+    return max(fraction * abs(float(error[0])), floor)
+
+
+def summary(time: FloatArray, error: FloatArray, settle: bool = True, floor: float = 0.0) -> dict[str, float | None]:
+    """``{min, max, rms, final[, initial, settling_time, settling_band]}`` of a signed or
+    unsigned error; the settling band is ``max(2 % of |initial|, floor)``."""
     out: dict[str, float | None] = {
         "min": float(np.min(error)),
         "max": float(np.max(error)),
@@ -44,7 +65,8 @@ def summary(time: FloatArray, error: FloatArray, settle: bool = True) -> dict[st
     }
     if settle:
         out["initial"] = float(error[0])
-        out["settling_time"] = settling_time(time, error)
+        out["settling_time"] = settling_time(time, error, floor=floor)
+        out["settling_band"] = settling_band(error, floor=floor)
     return out
 
 
@@ -60,9 +82,10 @@ def torque_summary(time: FloatArray, torque: FloatArray, limit: float | None) ->
 
 def formation_errors(leader_pose: FloatArray, follower_xy: FloatArray, l_phi: Sequence[float] | FloatArray
                      ) -> tuple[FloatArray, FloatArray]:
-    """Distance and bearing errors ``(n,)`` of a follower to its leader (eq 27)."""
+    """Distance and bearing errors ``(n,)`` of a follower to its leader, eq 49's sign:
+    ``l_ref - l`` and ``phi_ref - phi`` wrapped to ``(-pi, pi]``, ``(l, phi)`` by eq 27."""
     measured = model.formation_measure(leader_pose, follower_xy)
-    return measured[:, 0] - l_phi[0], wrap_angle(measured[:, 1] - l_phi[1])
+    return l_phi[0] - measured[:, 0], wrap_angle(l_phi[1] - measured[:, 1])
 
 
 def team_metrics(result: Result) -> dict[str, Any]:
@@ -84,8 +107,8 @@ def team_metrics(result: Result) -> dict[str, Any]:
                 "position_error": summary(t, pos_err, settle=False)}
             if robot != "leader":
                 dist, bear = formation_errors(states[parents[robot]][:, :3], st[:, :2], geometry[robot])
-                entry["distance_error"] = summary(t, dist)
-                entry["bearing_error"] = summary(t, bear)
+                entry["distance_error"] = summary(t, dist, floor=SETTLING_FLOOR["distance"])
+                entry["bearing_error"] = summary(t, bear, floor=SETTLING_FLOOR["bearing"])
             if result.torques:
                 entry["torque"] = torque_summary(t, result.torques[variant][robot], sc.perturbations.torque_limit)
             robots[robot] = entry

@@ -136,9 +136,28 @@ def test_pid_law_forms():
 
 
 def test_settling_time_of_an_exponential():
+    """e0 exp(-t) enters the band max(2 % e0, floor) at t = ln(e0 / band)."""
     t = np.linspace(0, 10, 100001)
     assert metrics.settling_time(t, np.exp(-t)) == pytest.approx(np.log(50), abs=1e-4)
     assert metrics.settling_time(t, np.cos(t)) is None
+    floor = metrics.SETTLING_FLOOR["distance"]
+    assert metrics.settling_time(t, 0.1 * np.exp(-t), floor=floor) == pytest.approx(np.log(50), abs=1e-4)
+    assert metrics.settling_time(t, 0.01 * np.exp(-t), floor=floor) == pytest.approx(np.log(10), abs=1e-4)
+    assert metrics.settling_time(t, 5e-4 * np.exp(-t), floor=floor) == 0.0  # inside 1 mm from the start
+    s = metrics.summary(t, 0.01 * np.exp(-t), floor=floor)
+    assert s["settling_band"] == floor and s["initial"] == pytest.approx(0.01)
+
+
+def test_formation_errors_are_reference_minus_measured():
+    """Eq 49's sign: a follower 0.1 m closer to its leader than l = 0.5 has l_ref - l = +0.1;
+    one whose bearing is 0.05 rad larger than phi_ref has phi_ref - phi = -0.05."""
+    leader = np.array([[1.0, 2.0, 0.3]])
+    l, phi = 0.5, 0.2
+    for dl, dphi in ((-0.1, 0.0), (0.0, 0.05)):
+        lm, pm = l + dl, phi + dphi
+        xy = leader[:, :2] - lm * np.array([[np.cos(pm + 0.3), np.sin(pm + 0.3)]])
+        dist, bear = metrics.formation_errors(leader, xy, (l, phi))
+        assert dist[0] == pytest.approx(-dl, abs=1e-12) and bear[0] == pytest.approx(-dphi, abs=1e-12)
 
 
 def test_metrics_layout(thesis):

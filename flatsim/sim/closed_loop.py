@@ -19,7 +19,7 @@ from flatsim import control
 from flatsim.backend import NumpyBackend
 from flatsim.control import FLAT_GAINS, PID_GAINS
 from flatsim.scenarios import Perturbations, Scenario
-from flatsim.sim.layout import AUX, BC, EXO, LAW_NAMES, NOMINAL, STATE, E, N, P, S
+from flatsim.sim.layout import AUX, BC, EXO, KIND_FLATNESS, KIND_PID, LAW_NAMES, NOMINAL, STATE, E, N, P, S
 from flatsim.sim.plant import Plant, inner_loop_torques, plant_for, wheel_torques
 from flatsim.sim.references import follower_reference
 from flatsim.sim.team import Team, build_team
@@ -217,6 +217,68 @@ def numpy_rate(loop: ClosedLoop) -> NumpyRate:
     return rate
 
 
+#: m, a position beyond which a run counts as a runaway
+RUNAWAY = 1e6
+#: RK4's stability limit on the negative real axis, ``|lambda| h < 2.785``
+RK4_STABLE = 2.785
+
+
+class DivergenceError(RuntimeError):
+    """A run's state became non-finite or ran away (see :func:`check_divergence`)."""
+
+
+def fastest_pole(loop: ClosedLoop) -> float:
+    """Estimate (1/s) of the fastest closed-loop pole of the team, for the largest stable step.
+
+    Flatness robots: the roots of ``s^2 + rho1 s + rho0`` (eqs 55-56). PID robots: the
+    channel ``e' = -(kp e + ki I + kd N (e - z))``, ``I' = e``, ``z' = N (e - z)`` (eq 68
+    with its derivative filter, unit plant gain, so an estimate). Torque plant: the inner
+    loop's ``k_v``, ``k_omega``.
+    """
+    team = loop.team
+    rates = [0.0]
+    for i in range(team.n):
+        if team.kind[i] == KIND_FLATNESS:
+            r0x, r1x, r0y, r1y = team.flat_gains[i]
+            for r0, r1 in ((r0x, r1x), (r0y, r1y)):
+                rates.append(float(np.max(np.abs(np.roots([1.0, r1, r0])))))
+        elif team.kind[i] == KIND_PID:
+            n_f = loop.pid_filter
+            for kp, ki, kd in (team.pid_gains[i, :3], team.pid_gains[i, 3:]):
+                a = np.array([[-kp - kd * n_f, -ki, kd * n_f], [1.0, 0.0, 0.0], [n_f, 0.0, -n_f]])
+                rates.append(float(np.max(np.abs(np.linalg.eigvals(a)))))
+    if loop.plant.kind == "torque":
+        rates.extend(abs(k) for k in loop.plant.inner_gains)
+    return max(rates)
+
+
+def check_divergence(loop: ClosedLoop, X: FloatArray, t: FloatArray | float) -> None:
+    """Raise :class:`DivergenceError` if a state of ``X`` (``(n, n_state)`` or ``(n_t, n,
+    n_state)`` at times ``t``) is non-finite or a position exceeds :data:`RUNAWAY`.
+
+    The one-line message names the first bad (variant, robot), the time and the likely
+    cause: a step above RK4's stability limit ``|lambda| dt < 2.785`` for the fastest pole of
+    :func:`fastest_pole`, or else an unstable closed loop. Cheap: meant for each integration
+    chunk, not each step.
+    """
+    Xs = X.reshape(-1, *X.shape[-2:])
+    times = np.atleast_1d(np.asarray(t, dtype=float))
+    bad = ~np.isfinite(Xs).all(axis=-1) | (np.abs(Xs[..., :2]) > RUNAWAY).any(axis=-1)
+    if not bad.any():
+        return
+    k, i = (int(v[0]) for v in np.nonzero(bad))
+    team = loop.team
+    what = "non-finite state" if not np.isfinite(Xs[k, i]).all() else f"position beyond {RUNAWAY:g} m"
+    pole = fastest_pole(loop)
+    dt_max = RK4_STABLE / pole if pole > 0 else float("inf")
+    cause = (f"the step dt = {loop.h:g} s exceeds RK4's stable limit {dt_max:.3g} s for the fastest closed-loop pole "
+             f"(about {pole:.3g} 1/s): lower dt") if loop.h > dt_max else \
+        f"an unstable closed loop (gains, perturbations or limits), not the step (dt = {loop.h:g} s <= {dt_max:.3g} s)"
+    when = times[min(k, len(times) - 1)]
+    raise DivergenceError(f"run diverged: {team.variant[i]}/{team.robot[i]} has a {what} at t = {when:.4g} s; "
+                          f"likely cause: {cause}")
+
+
 def initial_state(team: Team) -> FloatArray:
     """``(n, len(STATE))``: every robot at rest at its scenario pose, controller states zero."""
     X0 = np.zeros((team.n, len(STATE)))
@@ -224,5 +286,6 @@ def initial_state(team: Team) -> FloatArray:
     return X0
 
 
-__all__ = ["EXO", "NOMINAL", "ClosedLoop", "closed_loop_rate", "initial_state", "laws_of", "numpy_rate",
+__all__ = ["EXO", "NOMINAL", "RUNAWAY", "ClosedLoop", "DivergenceError", "check_divergence", "closed_loop_rate",
+           "fastest_pole", "initial_state", "laws_of", "numpy_rate",
            "robot_rates"]

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import dataclasses
 from dataclasses import dataclass, field
+from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
 import numpy as np
@@ -15,7 +16,15 @@ from flatsim.metrics import team_metrics
 from flatsim.planning import FlatTrajectory
 from flatsim.scenarios import Scenario
 from flatsim.scenarios import load as load_scenario
-from flatsim.sim.closed_loop import ClosedLoop, initial_state, laws_of, numpy_rate, robot_rates
+from flatsim.sim.closed_loop import (
+    ClosedLoop,
+    DivergenceError,
+    check_divergence,
+    initial_state,
+    laws_of,
+    numpy_rate,
+    robot_rates,
+)
 from flatsim.sim.exogenous import Exogenous
 from flatsim.sim.integrators import integrate_casadi, integrate_numpy
 from flatsim.sim.layout import BC, EXO, KIND_PID, NOMINAL, A, N, S
@@ -29,6 +38,8 @@ if TYPE_CHECKING:
 PerRobot = dict[str, dict[str, "FloatArray"]]
 
 BACKENDS = ("casadi", "numpy")
+
+__all__ = ["BACKENDS", "DivergenceError", "Result", "chain_warnings", "run", "step_warnings"]
 
 
 @dataclass
@@ -59,8 +70,15 @@ class Result:
         c = self.scenario.controllers
         return "flatness" if "flatness" in c else c[-1]
 
+    def save(self, directory: str | Path) -> None:
+        """Write this result into ``directory`` (:func:`flatsim.results.save`)."""
+        from flatsim import results
 
-def run(scenario: Scenario | str, backend: str = "casadi", compiled: bool | None = None) -> Result:
+        results.save(self, directory)
+
+
+def run(scenario: Scenario | str, backend: str = "casadi", compiled: bool | None = None,
+        check_step: bool = True) -> Result:
     """Simulate every controller of ``scenario`` and compute its metrics.
 
     Parameters
@@ -74,6 +92,13 @@ def run(scenario: Scenario | str, backend: str = "casadi", compiled: bool | None
     compiled : bool or None
         With ``casadi``: force (True) or forbid (False) C compilation; ``None`` compiles
         when a C compiler is found, else runs CasADi's virtual machine.
+    check_step : bool
+        Re-run a subsample at twice the step (:func:`step_warnings`) to warn when the
+        reported errors are not converged in the step.
+
+    ``result.metrics["warnings"]`` lists one-line warnings (:func:`chain_warnings`,
+    :func:`step_warnings`). Raises :class:`DivergenceError` (a ``RuntimeError``) when a state
+    becomes non-finite or runs away (:func:`flatsim.sim.closed_loop.check_divergence`).
     """
     sc = load_scenario(scenario) if isinstance(scenario, str) else scenario
     if backend not in BACKENDS:
@@ -100,7 +125,86 @@ def run(scenario: Scenario | str, backend: str = "casadi", compiled: bool | None
         rec = integrate_casadi(loop, X0, plan_jets, nominal, compiled, delayed)
     else:
         rec = integrate_numpy(loop, X0, plan_jets, nominal, delayed)
-    return collect(sc, team, plan, rec.steps * loop.h, rec.X, rec.aux)
+    check_divergence(loop, rec.X, rec.steps * loop.h)
+    result = collect(sc, team, plan, rec.steps * loop.h, rec.X, rec.aux)
+    warnings = chain_warnings(result)
+    if check_step:
+        warnings += step_warnings(result, backend, compiled)
+    result.metrics["warnings"] = warnings
+    return result
+
+
+#: a chain link's max position error above this many times its parent's is reported
+CHAIN_GROWTH = 100.0
+#: m, errors below this are not reported as chain growth (rounding and truncation level)
+CHAIN_FLOOR = 1e-6
+#: m (or rad), the largest step-size error of a reported error a run may have unwarned
+STEP_TOLERANCE = 1e-4
+#: followers kept in the step-convergence re-run (a prefix: parents precede children)
+STEP_CHECK_ROBOTS = 10
+
+
+def chain_warnings(result: Result) -> list[str]:
+    """One line per (controller, follower) whose max position error is more than
+    :data:`CHAIN_GROWTH` times its parent follower's (and above :data:`CHAIN_FLOOR`):
+    predecessor-following amplifies errors down the chain (string instability)."""
+    sc = result.scenario
+    parents = {f.name: f.parent for f in sc.followers}
+    lines = []
+    for variant, robots in result.metrics["controllers"].items():
+        for robot, parent in parents.items():
+            if parent == "leader":
+                continue
+            child, mother = robots[robot]["position_error"]["max"], robots[parent]["position_error"]["max"]
+            if child > CHAIN_FLOOR and child > CHAIN_GROWTH * mother:
+                lines.append(f"warning: {sc.name} {variant}: {robot}'s max formation error {child:.3g} m is "
+                             f"{child / max(mother, 1e-300):.3g}x its parent {parent}'s ({mother:.3g} m): the chain "
+                             f"amplifies errors (string instability); consider follow = \"reference\"")
+    return lines
+
+
+def _reported_errors(metrics: dict[str, Any], variant: str, robots: list[str]) -> dict[tuple[str, str], float]:
+    """The extreme values of the errors the metrics report, by (robot, field)."""
+    out = {}
+    for robot in robots:
+        m = metrics["controllers"][variant][robot]
+        out[(robot, "position max")] = m["position_error"]["max"]
+        for key in ("distance_error", "bearing_error"):
+            if key in m:
+                out[(robot, f"{key} min")] = m[key]["min"]
+                out[(robot, f"{key} max")] = m[key]["max"]
+    return out
+
+
+def step_warnings(result: Result, backend: str, compiled: bool | None) -> list[str]:
+    """A line if the run is not converged in its step.
+
+    Re-runs the primary controller, with the leader and the first :data:`STEP_CHECK_ROBOTS`
+    followers only (a prefix keeps every parent), at twice the step, and compares the
+    reported errors (max position error; min and max distance and bearing errors). RK4's
+    error scales as ``dt^4``, so the error of the run at ``dt`` is about ``|e(2 dt) - e(dt)|
+    / 15``; a line is returned when that exceeds :data:`STEP_TOLERANCE` (m or rad).
+    """
+    sc = result.scenario
+    primary = result.primary
+    keep = sc.followers[:STEP_CHECK_ROBOTS]
+    coarse_sc = dataclasses.replace(sc, dt=2 * sc.dt, controllers=(primary,), followers=keep,
+                                    record_dt=sc.record_dt if sc.record_dt is not None else 2 * sc.dt)
+    try:
+        coarse = run(coarse_sc, backend, compiled, check_step=False)
+    except DivergenceError:
+        return [f"warning: {sc.name} {primary}: not step-converged: the same run at dt = {2 * sc.dt:g} s diverges"]
+    robots = ["leader", *[f.name for f in keep]]
+    fine_e = _reported_errors(result.metrics, primary, robots)
+    coarse_e = _reported_errors(coarse.metrics, primary, robots)
+    worst = max(fine_e, key=lambda k: abs(coarse_e[k] - fine_e[k]))
+    estimate = abs(coarse_e[worst] - fine_e[worst]) / 15
+    if not estimate > STEP_TOLERANCE:
+        return []
+    robot, field_name = worst
+    return [f"warning: {sc.name} {primary}: not step-converged at dt = {sc.dt:g} s: {robot}'s {field_name} error "
+            f"is {fine_e[worst]:.4g} at dt and {coarse_e[worst]:.4g} at 2 dt (step error about {estimate:.2g} "
+            f"> {STEP_TOLERANCE:g}); lower dt"]
 
 
 def delayed_leader_broadcast(sc: Scenario, loop: ClosedLoop, X0: FloatArray, plan: FlatTrajectory,
