@@ -24,8 +24,13 @@ if TYPE_CHECKING:
     from flatsim.model import FloatArray
     from flatsim.params import RobotParams
 
-#: speed below which a reference is treated as at rest
+#: speed below which a reference is treated as at rest, relative to its top speed
 REST_SPEED = 1e-9
+#: m/s, speed below which a reference is treated as at rest in any case: there eq 39's
+#: ``omega = (F' x F'') / |F'|^2`` is rounding noise (a formation reference leaving rest
+#: gave 517 rad/s at t = 0.25 ms), so the heading rate is continued from the first
+#: instant above it (an implementation choice)
+REST_SPEED_ABS = 1e-6
 
 
 def plan_for(scenario: Scenario) -> FlatTrajectory:
@@ -66,7 +71,7 @@ def nominal_inputs(rows: FloatArray) -> FloatArray:
     nearest moving instant and ``v = 0`` (the map of eq 39 is 0/0 there).
     """
     speed = np.linalg.norm(rows[:, 1], axis=-1)
-    moving = speed > REST_SPEED * max(1.0, float(speed.max(initial=0.0)))
+    moving = speed > max(REST_SPEED * max(1.0, float(speed.max(initial=0.0))), REST_SPEED_ABS)
     with np.errstate(invalid="ignore", divide="ignore"):
         u_bar, omega = model.kin_flat_to_state(rows[:, :3])[1].T
         cross_dot = rows[:, 1, 0] * rows[:, 3, 1] - rows[:, 1, 1] * rows[:, 3, 0]

@@ -125,8 +125,9 @@ def run(scenario: Scenario | str, backend: str = "casadi", compiled: bool | None
         rec = integrate_casadi(loop, X0, plan_jets, nominal, compiled, delayed)
     else:
         rec = integrate_numpy(loop, X0, plan_jets, nominal, delayed)
-    check_divergence(loop, rec.X, rec.steps * loop.h)
-    result = collect(sc, team, plan, rec.steps * loop.h, rec.X, rec.aux)
+    times: FloatArray = np.asarray(rec.steps * loop.h, dtype=np.float64)
+    check_divergence(loop, rec.X, times)
+    result = collect(sc, team, plan, times, rec.X, rec.aux)
     warnings = chain_warnings(result)
     if check_step:
         warnings += step_warnings(result, backend, compiled)
