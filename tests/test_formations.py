@@ -89,9 +89,10 @@ ALIGNED = {"start": [0.0, 0.0, float(np.arctan2(0.5, 1.5))], "goal": [1.5, 0.5, 
 def test_chains_and_trees_started_in_formation_stay_in_it(topology, n):
     """Leader aligned with its plan, followers at their (l, phi): every reference is met from t = 0.
 
-    Only depth <= 3: with epsilon = 0.01 a chain amplifies a deviation about a thousand-fold
-    per link while the team is near rest (string instability), so rounding errors of
-    1e-16 reach 1e-4 at the fourth link.
+    Only depth <= 3 with follow = "pose": with epsilon = 0.01 a chain amplifies a deviation
+    by 1e3-1e5 per link while the team is near rest (string instability), so the RK4
+    truncation error (it shrinks about 4^4 when dt is quartered, so it is not rounding)
+    reaches millimetres at the fourth link; tests/test_chains.py covers follow = "reference".
     """
     r = simulate.run(formation(n, "wedge", spacing=0.4, topology=topology, leader=ALIGNED, record_dt=0.01))
     f = r.metrics["controllers"]["flatness"]
