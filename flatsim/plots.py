@@ -16,7 +16,7 @@ import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
 from flatsim import model  # noqa: E402
-from flatsim.io import write_atomic  # noqa: E402
+from flatsim.io import confined, write_atomic  # noqa: E402
 from flatsim.postprocess import KEY as POSTPROCESS_KEY  # noqa: E402
 
 STYLE = {
@@ -99,9 +99,13 @@ def references_figure(result, path: Path, title: str) -> None:
     plan_xy = result.plan.eval(t, order=0)[:, 0]
     ax.plot(plan_xy[:, 0], plan_xy[:, 1], "k", label="leader plan")
     variant = "open_loop" if "open_loop" in result.references else result.primary
-    for f in result.scenario.followers:
-        ref = result.references[variant][f.name]
-        ax.plot(ref[:, 0], ref[:, 1], "--", label=f"{f.name} reference")
+    followers = [f.name for f in result.scenario.followers]
+    if len(followers) <= MAX_LEGEND:
+        for name in followers:
+            ref = result.references[variant][name]
+            ax.plot(ref[:, 0], ref[:, 1], "--", label=f"{name} reference")
+    else:
+        _colored_paths(fig, ax, [result.references[variant][n] for n in followers], "follower (index)", ls="--")
     ax.set(xlabel="x (m)", ylabel="y (m)", title=title, aspect="equal")
     ax.grid(alpha=0.3)
     ax.legend(fontsize=8)
@@ -109,17 +113,28 @@ def references_figure(result, path: Path, title: str) -> None:
 
 
 def xy_comparison_figure(result, variants: list[str], path: Path, title: str) -> None:
-    """Figure 32: followers' paths in the plane, PID against flatness."""
-    fig, ax = plt.subplots(figsize=(6, 4))
-    for f in result.scenario.followers:
-        ref = result.references[variants[-1]][f.name]
-        ax.plot(ref[:, 0], ref[:, 1], "k--", lw=1)
+    """Figure 32: the first two followers' paths in the plane, PID against flatness.
+
+    Colour: the controller; line style: the follower (solid follower 1, dash-dot follower 2);
+    thin black dashes: the references.
+    """
+    from matplotlib.lines import Line2D
+
+    fig, ax = plt.subplots(figsize=(7, 4.5))
+    followers = [f.name for f in result.scenario.followers][:2]
+    styles = ["-", "-."]
+    for f, ls in zip(followers, styles, strict=False):
+        ref = result.references[variants[-1]][f]
+        ax.plot(ref[:, 0], ref[:, 1], "k--", lw=0.8)
         for v in variants:
-            st = result.states[v][f.name]
-            ax.plot(st[:, 0], st[:, 1], **{**STYLE[v], "label": f"{f.name}: {STYLE[v]['label']}"})
+            st = result.states[v][f]
+            ax.plot(st[:, 0], st[:, 1], ls=ls, lw=1.3, color=STYLE[v]["color"])
+    handles = [Line2D([], [], color=STYLE[v]["color"], label=STYLE[v]["label"]) for v in variants]
+    handles += [Line2D([], [], color="0.3", ls=ls, label=f) for f, ls in zip(followers, styles, strict=False)]
+    handles.append(Line2D([], [], color="k", ls="--", lw=0.8, label="reference"))
     ax.set(xlabel="x (m)", ylabel="y (m)", title=title, aspect="equal")
     ax.grid(alpha=0.3)
-    ax.legend(fontsize=7)
+    ax.legend(handles=handles, fontsize=7, loc="upper left", bbox_to_anchor=(1.02, 1.0))
     _save(fig, path)
 
 
@@ -133,26 +148,117 @@ def draw_robot(ax, pose, size: float, color) -> None:
     ax.fill(pts[:, 0], pts[:, 1], color=color, alpha=0.8)
 
 
+def _time_labels(ax, points: np.ndarray, times: np.ndarray, min_gap: float) -> None:
+    """Label ``points`` with their times, skipping a label closer than ``min_gap`` to one already placed."""
+    placed: list[np.ndarray] = []
+    order = [len(points) - 1, *range(len(points) - 1)]  # the final time always shows
+    for k in order:
+        if all(np.hypot(*(points[k] - q)) >= min_gap for q in placed):
+            placed.append(points[k])
+            ax.annotate(f"{times[k]:.0f} s", points[k], fontsize=7, xytext=(3, 3), textcoords="offset points")
+
+
+def _colored_paths(fig, ax, paths: list[np.ndarray], label: str, ls: str = "-", lw: float = 0.8) -> None:
+    """Many paths ``(n_t, >=2)`` as one LineCollection coloured by their index, with a colour bar."""
+    from matplotlib.collections import LineCollection
+
+    lines = LineCollection([p[:, :2] for p in paths], cmap="viridis", linestyles=ls, linewidths=lw)
+    lines.set_array(np.arange(1, len(paths) + 1))
+    ax.add_collection(lines)
+    ax.autoscale_view()
+    fig.colorbar(lines, ax=ax, label=label, fraction=0.04)
+
+
 def overview_figure(result, variant: str, path: Path, title: str, instants: int = 6) -> None:
-    """The formation in the plane: paths, plan, and robot poses at a few instants."""
+    """The formation in the plane: paths, plan, and robot poses at a few instants.
+
+    Up to :data:`MAX_LEGEND` robots each has a colour and a legend entry; beyond, the
+    followers are coloured by their index on a colour map.
+    """
     fig, ax = plt.subplots(figsize=(7, 4.5))
     plan_xy = result.plan.eval(result.time, order=0)[:, 0]
     ax.plot(plan_xy[:, 0], plan_xy[:, 1], "k--", lw=1, label="leader plan")
-    colors = plt.rcParams["axes.prop_cycle"].by_key()["color"]
+    robots = list(result.states[variant])
     idx = np.linspace(0, len(result.time) - 1, instants).astype(int)
-    for n, (robot, st) in enumerate(result.states[variant].items()):
-        col = colors[n % len(colors)]
-        ax.plot(st[:, 0], st[:, 1], color=col, lw=1.2, label=robot)
+    many = len(robots) > MAX_LEGEND
+    colors = plt.rcParams["axes.prop_cycle"].by_key()["color"]
+    cmap = plt.get_cmap("viridis")
+    for n, robot in enumerate(robots):
+        st = result.states[variant][robot]
+        col = "k" if many and robot == "leader" else (cmap(n / len(robots)) if many else colors[n % len(colors)])
+        ax.plot(st[:, 0], st[:, 1], color=col, lw=0.6 if many else 1.2, label=None if many else robot)
+        size = 0.04 if not many else 0.02
         for k in idx:
-            draw_robot(ax, st[k, :3], 0.04, col)
-    for k in idx:
-        pts = np.array([result.states[variant][r][k, :2] for r in result.states[variant]])
-        ax.plot(pts[:, 0], pts[:, 1], color="0.6", lw=0.6)
-        ax.annotate(f"{result.time[k]:.0f} s", pts[0], fontsize=7, xytext=(3, 3), textcoords="offset points")
+            draw_robot(ax, st[k, :3], size, col)
+    if len(robots) <= 50:
+        for k in idx:
+            pts = np.array([result.states[variant][r][k, :2] for r in robots])
+            ax.plot(pts[:, 0], pts[:, 1], color="0.6", lw=0.6)
+    lead = result.states[variant][robots[0]][idx, :2]
+    allxy = np.concatenate([result.states[variant][r][:, :2] for r in robots])
+    span = float(max(np.ptp(allxy[:, 0]), np.ptp(allxy[:, 1]), 1e-9))
+    _time_labels(ax, lead, result.time[idx], 0.06 * span)
+    if many:
+        sm = plt.cm.ScalarMappable(cmap=cmap, norm=plt.Normalize(0, len(robots) - 1))
+        fig.colorbar(sm, ax=ax, label="robot (index)", fraction=0.04)
     ax.set(xlabel="x (m)", ylabel="y (m)", title=title, aspect="equal")
     ax.grid(alpha=0.3)
     ax.legend(fontsize=8)
     _save(fig, path)
+
+
+def team_error_figure(result, path: Path, title: str) -> None:
+    """The followers' position-error envelope over time: min to max band and median, per controller."""
+    fig, ax = plt.subplots(figsize=(7, 3.8))
+    t = result.time
+    for v in result.scenario.controllers:
+        errs = np.stack([np.linalg.norm(result.states[v][f.name][:, :2] - result.references[v][f.name], axis=-1)
+                         for f in result.scenario.followers])
+        style = STYLE.get(v, {"color": None, "label": v})
+        ax.fill_between(t, errs.min(axis=0), errs.max(axis=0), color=style["color"], alpha=0.2, lw=0)
+        ax.plot(t, np.median(errs, axis=0), color=style["color"], label=f"{style['label']} (median, min-max band)")
+    ax.set(xlabel="t (s)", ylabel="follower position error |p - p_ref| (m)", title=title)
+    ax.grid(alpha=0.3)
+    ax.legend(fontsize=8)
+    _save(fig, path)
+
+
+def team_distance_figure(result, path: Path, title: str) -> None:
+    """The smallest distance between any two robots over time, per controller, against the safety radius."""
+    from flatsim.metrics import closest_approach
+
+    fig, ax = plt.subplots(figsize=(7, 3.5))
+    for v in result.scenario.controllers:
+        xy = np.stack([st[:, :2] for st in result.states[v].values()], axis=1)
+        minima = closest_approach(result.time, xy)[3]
+        style = STYLE.get(v, {"color": None, "label": v})
+        ax.plot(result.time, minima, color=style["color"], label=style["label"])
+    ax.axhline(result.scenario.safety_radius, color="k", ls="--", lw=1, label="safety radius")
+    ax.set(xlabel="t (s)", ylabel="min inter-robot distance (m)", title=title)
+    ax.set_ylim(bottom=0)
+    ax.grid(alpha=0.3)
+    ax.legend(fontsize=8)
+    _save(fig, path)
+
+
+def team_paths_figure(result, variant: str, path: Path, title: str) -> None:
+    """Every robot's path under ``variant``, followers coloured by their index, the leader in black."""
+    fig, ax = plt.subplots(figsize=(7, 4.5))
+    followers = [f.name for f in result.scenario.followers]
+    _colored_paths(fig, ax, [result.states[variant][n] for n in followers], "follower (index)")
+    lead = result.states[variant]["leader"]
+    ax.plot(lead[:, 0], lead[:, 1], "k", lw=1.5, label="leader")
+    ax.plot(lead[0, 0], lead[0, 1], "ko", ms=4)
+    ax.set(xlabel="x (m)", ylabel="y (m)", title=title, aspect="equal")
+    ax.grid(alpha=0.3)
+    ax.legend(fontsize=8)
+    _save(fig, path)
+
+
+#: more robots than this: colour maps instead of legends, team figures instead of per-robot ones
+MAX_LEGEND = 12
+#: followers with their own tracking and formation figures (the first two carry the thesis numbers)
+MAX_ROBOT_FIGURES = 12
 
 
 #: at most this many samples per plotted line
@@ -176,7 +282,14 @@ def thinned(result, max_points: int = MAX_POINTS):
 
 
 def all_figures(result, out: Path) -> list[tuple[str, str]]:
-    """Write every figure the simulated controllers allow; ``[(file name, title)]``."""
+    """Write every figure the simulated controllers allow; ``[(file name, title)]``.
+
+    The dissertation's Figures 10-33 (follower 1 and 2 carry its numbers), per-robot
+    tracking and formation figures for every further follower when the team has at most
+    :data:`MAX_ROBOT_FIGURES` followers, team figures (error envelope, closest approach,
+    paths on a colour map) for any team with followers, and the overview. File names built
+    from robot names are confined to ``out`` (:func:`flatsim.io.confined`).
+    """
     out = Path(out)
     result = thinned(result)
     have = set(result.scenario.controllers)
@@ -185,8 +298,9 @@ def all_figures(result, out: Path) -> list[tuple[str, str]]:
     figs: list[tuple[str, str]] = []
 
     def add(name: str, title: str, draw) -> None:
-        draw(out / name, title)
-        figs.append((name, title))
+        path = confined(out, name)
+        draw(path, title)
+        figs.append((path.name, title))
 
     for order, fig_no, what in ((0, 10, "flat output trajectories"), (1, 11, "velocity trajectories"),
                                 (2, 12, "acceleration trajectories")):
@@ -209,12 +323,19 @@ def all_figures(result, out: Path) -> list[tuple[str, str]]:
     }
     groups = {"open_loop": ["open_loop"] if "open_loop" in have else [], "pid": pid,
               "flatness": ["flatness"] if "flatness" in have else []}
+    per_robot = followers if len(followers) <= MAX_ROBOT_FIGURES else followers[:2]
     for group, variants in groups.items():
         if not variants:
             continue
-        for i, robot in enumerate(followers[:2]):
+        label = {"open_loop": "open loop", "pid": "PID", "flatness": "flatness"}[group]
+        for i, robot in enumerate(per_robot):
+            if i >= 2:  # beyond the dissertation's two followers: unnumbered, distance and bearing in one
+                add(f"{robot}_{group}_tracking.png", f"{robot} {label} F1/F2 tracking",
+                    lambda p, t, v=variants, r=robot: tracking_figure(result, v, r, p, t))
+                add(f"{robot}_{group}_formation.png", f"{robot} {label} separation distance and bearing",
+                    lambda p, t, v=variants, r=robot: formation_figure(result, v, r, (0, 1), p, t))
+                continue
             n_track, n_dist, n_bear = numbers[(group, i)]
-            label = {"open_loop": "open loop", "pid": "PID", "flatness": "flatness"}[group]
             add(f"fig{n_track}_{robot}_{group}_tracking.png", f"Figure {n_track}: {robot} {label} F1/F2 tracking",
                 lambda p, t, v=variants, r=robot: tracking_figure(result, v, r, p, t))
             if n_dist == n_bear:
@@ -233,6 +354,13 @@ def all_figures(result, out: Path) -> list[tuple[str, str]]:
         add("fig33_pid_vs_flatness_formation.png",
             f"Figure 33: {followers[0]} distance and bearing, PID against flatness",
             lambda p, t: formation_figure(result, [*pid, "flatness"], followers[0], (0, 1), p, t))
+    if followers:
+        add("team_formation_error.png", f"Team: follower position error envelope ({len(followers)} followers)",
+            lambda p, t: team_error_figure(result, p, t))
+        add("team_min_distance.png", "Team: smallest inter-robot distance",
+            lambda p, t: team_distance_figure(result, p, t))
+        add("team_paths.png", f"Team: paths under {result.primary} control, followers by index",
+            lambda p, t: team_paths_figure(result, result.primary, p, t))
     add("overview_formation.png", f"Overview: the formation under {result.primary} control",
         lambda p, t: overview_figure(result, result.primary, p, t))
     return figs
@@ -243,21 +371,34 @@ def torque_figure(metrics: dict, path: Path) -> bool:
 
     Reads ``metrics["corrected"]["torque_level"]["runs"]`` (:func:`flatsim.postprocess.torque_plant_runs`):
     the torque-level flatness law and the kinematic cascade on the torque plant (eqs 3-4).
+    Colour: the run (legend right of the plots); solid ``tau_r``, dashed ``tau_l``. The log
+    axis spans the positive errors (an exact zero, e.g. at ``t = 0``, is not drawn).
     """
+    from matplotlib.lines import Line2D
+
     runs = metrics.get(POSTPROCESS_KEY, {}).get("torque_level", {}).get("runs", {})
     if not runs:
         return False
-    fig, (ax_t, ax_e) = plt.subplots(2, 1, figsize=(8, 6), sharex=True)
+    fig, (ax_t, ax_e) = plt.subplots(2, 1, figsize=(9, 6), sharex=True)
+    positive: list[np.ndarray] = []
     for name, s in runs.items():
         ts = s["torque_series"]
-        (line,) = ax_t.plot(ts["time"], ts["tau_r"], label=f"{name} tau_r")
-        ax_t.plot(ts["time"], ts["tau_l"], "--", color=line.get_color(), label=f"{name} tau_l")
-        ax_e.semilogy(ts["time"], np.maximum(ts["position_error"], 1e-16), color=line.get_color(), label=name)
+        (line,) = ax_t.plot(ts["time"], ts["tau_r"])
+        ax_t.plot(ts["time"], ts["tau_l"], "--", color=line.get_color())
+        err = np.asarray(ts["position_error"], dtype=float)
+        shown = np.where(err > 0, err, np.nan)
+        positive.append(err[err > 0])
+        ax_e.semilogy(ts["time"], shown, color=line.get_color(), label=name.replace("_", " "))
+    values = np.concatenate(positive) if positive else np.array([])
+    if values.size:
+        ax_e.set_ylim(values.min() / 3, values.max() * 3)
     ax_t.set_ylabel("wheel torque (N m)")
     ax_e.set_ylabel("|F - F_ref| (m)")
     ax_e.set_xlabel("t (s)")
-    ax_t.legend(fontsize=7, ncol=2)
-    ax_e.legend(fontsize=7)
+    ax_t.legend(handles=[Line2D([], [], color="0.3", label="tau_r (right wheel)"),
+                         Line2D([], [], color="0.3", ls="--", label="tau_l (left wheel)")],
+                fontsize=7, loc="upper left", bbox_to_anchor=(1.01, 1.0))
+    ax_e.legend(fontsize=7, loc="upper left", bbox_to_anchor=(1.01, 1.0))
     ax_t.set_title(f"{metrics.get('scenario', '')}: leader on the torque plant")
     _save(fig, path)
     return True

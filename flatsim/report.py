@@ -18,6 +18,7 @@ from collections.abc import Sequence
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
+from flatsim.io import confined
 from flatsim.postprocess import KEY as POSTPROCESS_KEY
 from flatsim.thesis import TABLE6
 
@@ -87,15 +88,24 @@ def table6_verdict(metrics: dict) -> str:
     )
 
 
-def metrics_table(metrics: dict) -> list[str]:
-    """One row per controller and robot."""
+#: rows per controller in REPORT.md's metrics table (the robots with the largest position errors)
+MAX_TABLE_ROBOTS = 12
+
+
+def metrics_table(metrics: dict, max_robots: int = MAX_TABLE_ROBOTS) -> list[str]:
+    """One row per controller and robot; beyond ``max_robots`` robots the worst ones and a count of the rest."""
     rows = [
         "| controller | robot | position error max / rms / final (m) | distance error min / max / final (m) "
         "| settling (s) | bearing error min / max / final (rad) | settling (s) |",
         "|---|---|---|---|---|---|---|",
     ]
+    left_out = 0
     for name, robots in metrics["controllers"].items():
-        for robot, m in robots.items():
+        items = list(robots.items())
+        if len(items) > max_robots:
+            left_out = max(left_out, len(items) - max_robots)
+            items = sorted(items, key=lambda kv: -kv[1]["position_error"]["max"])[:max_robots]
+        for robot, m in items:
             p = m["position_error"]
             cells = [name, robot, f"{_fmt(p['max'])} / {_fmt(p['rms'])} / {_fmt(p['final'])}"]
             for key in ("distance_error", "bearing_error"):
@@ -105,6 +115,9 @@ def metrics_table(metrics: dict) -> list[str]:
                 else:
                     cells += ["-", "-"]
             rows.append("| " + " | ".join(cells) + " |")
+    if left_out:
+        rows += ["", f"The {max_robots} robots with the largest position error per controller; "
+                 f"{left_out} more in `metrics.json`."]
     return rows
 
 
@@ -179,24 +192,19 @@ def render(result: Result, figures: list[tuple[str, str]], notes: list[str] | No
         f"Duration {sc.duration} s, RK4 step {sc.dt} s, parameters m={sc.params.m}, I={sc.params.I}, "
         f"b={sc.params.b}, d={sc.params.d}, r={sc.params.r}. Leader from {list(sc.leader.start)} to "
         f"{list(sc.leader.goal)}; followers "
-        + ", ".join(f"{f.name} (l={f.l}, phi={f.phi})" for f in sc.followers)
+        + ", ".join(f"{f.name} (l={f.l}, phi={f.phi})" for f in sc.followers[:MAX_TABLE_ROBOTS])
+        + (f" and {len(sc.followers) - MAX_TABLE_ROBOTS} more" if len(sc.followers) > MAX_TABLE_ROBOTS else "")
         + ".",
         "",
         "Distance and bearing are measured with eq 27 in the convention that inverts eq 28 "
         "(see `generated/ERRATA.md`); errors are measured minus desired. Settling: first time after "
         "which the error stays within 2 % of its initial value.",
         "",
-        "## Table 6 (follower 1) against the dissertation",
-        "",
-        *table6_rows(result.metrics),
-        "",
-        table6_verdict(result.metrics),
-        "",
-        "## Metrics",
-        "",
-        *metrics_table(result.metrics),
-        "",
     ]
+    if sc.name == "thesis":  # Table 6 is the dissertation's result for this scenario only
+        lines += ["## Table 6 (follower 1) against the dissertation", "", *table6_rows(result.metrics), "",
+                  table6_verdict(result.metrics), ""]
+    lines += ["## Metrics", "", *metrics_table(result.metrics), ""]
     lines += postprocess_lines(result.metrics)  # Table 4 at rest, leader on the torque plant
     if notes:
         lines += ["## Notes", "", *notes, ""]
@@ -217,8 +225,14 @@ def load_results(dirs: Sequence[str | Path], report_dir: str | Path, flag: str =
         if not path.is_file():
             raise ValueError(f"{flag}: {path} does not exist (simulate that scenario first: "
                              f"`flatsim simulate --out {d}`)")
+        try:
+            metrics = json.loads(path.read_text(encoding="utf-8"))
+        except (OSError, UnicodeDecodeError, json.JSONDecodeError) as exc:
+            raise ValueError(f"{flag}: {path} is not a readable metrics file ({exc})") from None
+        if not isinstance(metrics, dict) or not isinstance(metrics.get("controllers", {}), dict):
+            raise ValueError(f"{flag}: {path} is not a metrics file written by `flatsim simulate`")
         link = Path(os.path.relpath(Path(d).resolve(), Path(report_dir).resolve())).as_posix()
-        entries.append((link, json.loads(path.read_text())))
+        entries.append((link, metrics))
     return entries
 
 
@@ -294,7 +308,8 @@ def comparison(entries: Sequence[tuple[str, dict]], report_dir: str | Path,
         from flatsim.plots import torque_figure
 
         for _, m in entries:
-            name = f"{m.get('scenario', 'scenario')}_torque_plant.png"
-            if torque_figure(m, Path(report_dir) / name):
-                text += f"\n### {m.get('scenario')}: leader on the torque plant\n\n![torque plant]({name})\n"
+            scenario = str(m.get("scenario", "scenario"))
+            path = confined(Path(report_dir), f"{scenario}_torque_plant.png")  # a name from a file: confined
+            if torque_figure(m, path):
+                text += f"\n### {scenario}: leader on the torque plant\n\n![torque plant]({path.name})\n"
     return text
