@@ -24,6 +24,7 @@ import os
 import signal
 import sys
 import time
+import warnings
 from pathlib import Path
 from types import FrameType
 from typing import NoReturn
@@ -73,21 +74,26 @@ def _simulate(args: argparse.Namespace) -> int:
     others = report.load_results(args.compare, out, flag="--compare")
     with io.output_lock(out, "--out"):
         start = time.perf_counter()
-        try:
-            result = simulate.run(sc, backend=args.backend)
-        except (FloatingPointError, OverflowError, ZeroDivisionError) as exc:
-            raise Diverged(f"{sc.name}: the run overflowed ({exc}); the step dt = {sc.dt} s is likely too large "
-                           "for the gains, or a value is out of range") from None
+        with warnings.catch_warnings(record=True) as caught:  # numerical warnings: one summary line below
+            warnings.simplefilter("always", RuntimeWarning)
+            try:
+                result = simulate.run(sc, backend=args.backend)
+            except (FloatingPointError, OverflowError, ZeroDivisionError) as exc:
+                raise Diverged(f"{sc.name}: the run overflowed ({exc}); the step dt = {sc.dt} s is likely too "
+                               "large for the gains, or a value is out of range; nothing written") from None
         line = results.divergence(result)
         if line is not None:
             raise Diverged(line + f"; {args.out} not touched")
+        numeric = [w for w in caught if issubclass(w.category, RuntimeWarning)]
         result = postprocess.attach(result)  # + Table 4 at rest, torque plant
         elapsed = time.perf_counter() - start
-        warnings = [*result.metrics.get("warnings", []), *metrics.safety_warnings(result.metrics)]
-        notes = [f"Simulated in {elapsed:.2f} s ({args.backend} backend).", *warnings]
+        notices = [*result.metrics.get("warnings", []), *metrics.safety_warnings(result.metrics)]
+        if numeric:
+            notices.append(f"warning: {len(numeric)} numerical warnings during the run (first: {numeric[0].message})")
+        notes = [f"Simulated in {elapsed:.2f} s ({args.backend} backend).", *notices]
         saved = results.save(result, out, figures=not args.no_figures, animation=not args.no_animation,
                              notes=notes, compare=others, flag="--out")
-    for w in warnings:
+    for w in notices:
         print(w, file=sys.stderr)
     n_robots = len(result.metrics["controllers"].get(result.primary, {}))
     print(f"{sc.name}, {result.primary} control, {n_robots} robots; worst tracking:")

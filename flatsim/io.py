@@ -261,8 +261,10 @@ def staged_directory(out: str | Path, flag: str = "--out") -> Iterator[Path]:
     with output_lock(target, flag):
         clean_stale(target)
         target.parent.mkdir(parents=True, exist_ok=True)
-        stage = Path(tempfile.mkdtemp(prefix=f".{target.name}{_TMP}", dir=target.parent))
+        # a fixed name under the lock: created inside the try, so an interrupt at any point is cleaned up
+        stage = target.parent / f".{target.name}{_TMP}{os.getpid()}"
         try:
+            os.mkdir(stage, 0o700)
             yield stage
             os.chmod(stage, 0o755)
             replace_directory(stage, target)

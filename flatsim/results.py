@@ -26,7 +26,7 @@ if TYPE_CHECKING:
     from flatsim.scenarios import Scenario
     from flatsim.simulate import Result
 
-__all__ = ["UNITS", "Saved", "check", "check_names", "divergence", "save", "save_timeseries", "worst_robots"]
+__all__ = ["RUNAWAY", "UNITS", "Saved", "check", "check_names", "divergence", "save", "save_timeseries", "worst_robots"]
 
 #: units of the quantities in ``metrics.json`` (stored there as ``metrics["units"]``); keys are
 #: the last path component, or ``table.key`` where a name alone would be ambiguous
@@ -56,15 +56,22 @@ class Saved:
     figures: list[tuple[str, str]] = field(default_factory=list)
 
 
-def divergence(result: Result) -> str | None:
-    """One line naming the first robot whose state is not finite (``None``: all finite).
+#: a position (m) or speed (m/s) beyond this is a runaway run (an implementation choice: far beyond any
+#: scenario of this toolkit, far below float overflow)
+RUNAWAY = 1e6
 
-    Names the controller, the robot and the first recorded time with a non-finite value.
+
+def divergence(result: Result) -> str | None:
+    """One line naming the first robot whose state is not finite or runs away (``None``: none does).
+
+    Names the robot, the controller and the first recorded time at which a state is
+    non-finite or beyond :data:`RUNAWAY` (m, m/s).
     """
     first: tuple[float, str, str] | None = None
     for variant in result.scenario.controllers:
         for robot, st in result.states[variant].items():
-            bad = ~np.all(np.isfinite(st), axis=1)
+            with np.errstate(invalid="ignore"):
+                bad = ~np.all(np.isfinite(st), axis=1) | np.any(np.abs(st[:, [0, 1, 3]]) > RUNAWAY, axis=1)
             if bad.any():
                 t = float(result.time[int(np.argmax(bad))])
                 if first is None or t < first[0]:
@@ -72,8 +79,8 @@ def divergence(result: Result) -> str | None:
     if first is None:
         return None
     t, variant, robot = first
-    return (f"{result.scenario.name}: {robot} under {variant} diverged (non-finite state at t = {t:.4g} s); "
-            f"the step dt = {result.scenario.dt} s is likely too large for the gains")
+    return (f"{result.scenario.name}: {robot} under {variant} diverged (state non-finite or beyond {RUNAWAY:g} "
+            f"at t = {t:.4g} s); the step dt = {result.scenario.dt} s is likely too large for the gains")
 
 
 def check_names(scenario: Scenario) -> None:
