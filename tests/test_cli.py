@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import dataclasses
 import json
+from pathlib import Path
 
 import pytest
 
@@ -77,3 +78,76 @@ def test_simulate_compare_to_a_missing_folder_fails_before_writing(tmp_path, cap
     lines = capsys.readouterr().err.strip().splitlines()
     assert len(lines) == 1 and lines[0].startswith("error: --compare: ")
     assert not out.exists()
+
+
+def test_version_and_help_show_defaults(capsys):
+    from flatsim import __version__
+
+    with pytest.raises(SystemExit) as exc:
+        main(["--version"])
+    assert exc.value.code == 0 and capsys.readouterr().out.strip() == f"flatsim {__version__}"
+    with pytest.raises(SystemExit):
+        main(["simulate", "--help"])
+    out = " ".join(capsys.readouterr().out.split())
+    assert out.startswith("usage: flatsim simulate ")
+    assert "(default: thesis)" in out and "(default: casadi)" in out
+
+
+def test_cache_subcommand_calls_the_compile_cache(monkeypatch, capsys):
+    from flatsim import compiled
+
+    monkeypatch.setattr(compiled, "clear_cache", lambda: 3, raising=False)
+    monkeypatch.setattr(compiled, "cache_info", lambda: {"directory": "/c", "files": 2}, raising=False)
+    assert main(["cache", "clear"]) == 0
+    assert capsys.readouterr().out.strip() == "removed 3 files from the compile cache"
+    assert main(["cache", "info"]) == 0
+    assert capsys.readouterr().out.splitlines() == ["directory: /c", "files: 2"]
+
+
+@pytest.mark.parametrize("make, flag", [
+    (lambda d: d / "report", "--out"),  # a directory, not a file
+    (lambda d: (d / "f").write_text("x") and d / "f" / "REPORT.md", "--out"),  # parent is a file
+])
+def test_compare_checks_its_output_before_writing(two_results, capsys, make, flag):
+    (two_results / "report").mkdir()
+    out = make(two_results)
+    assert main(["compare", str(two_results / "runs" / "thesis"), "--out", str(out)]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and err[0].startswith(f"error: {flag}: ")
+    assert list((two_results / "report").iterdir()) == []
+
+
+def test_compare_rejects_a_corrupt_metrics_file_naming_it(tmp_path, capsys):
+    (tmp_path / "r").mkdir()
+    (tmp_path / "r" / "metrics.json").write_text("{not json")
+    assert main(["compare", str(tmp_path / "r"), "--out", str(tmp_path / "REPORT.md")]) == 2
+    err = capsys.readouterr().err.strip()
+    assert err.startswith("error: DIR: ") and "metrics.json" in err and "\n" not in err
+
+
+@pytest.mark.parametrize("special", ["/dev/zero", "fifo", "latin1.toml"])
+def test_scenario_files_that_are_not_text_files_exit_2(tmp_path, capsys, special):
+    import os
+
+    if special == "fifo":
+        special = str(tmp_path / "fifo")
+        os.mkfifo(special)
+    elif special == "latin1.toml":
+        special = str(tmp_path / special)
+        Path(special).write_bytes('name = "caf\xe9"\n'.encode("latin-1"))
+    assert main(["simulate", "--scenario", special, "--out", str(tmp_path / "o")]) == 2
+    err = capsys.readouterr().err.strip()
+    assert err.startswith("error: --scenario: ") and special in err and "\n" not in err
+    assert not (tmp_path / "o").exists()
+
+
+def test_animate_writes_next_to_the_results_by_default(tmp_path, capsys, monkeypatch):
+    from flatsim import results, simulate
+
+    sc = scenarios.formation(1, "line", duration=1.0, dt=0.05)
+    res = tmp_path / "res"
+    results.save(simulate.run(sc, backend="numpy"), res, figures=False)
+    monkeypatch.chdir(tmp_path)
+    assert main(["animate", str(res), "--frames", "3"]) == 0
+    assert (res / "formation.gif").stat().st_size > 1000
+    assert sorted(p.name for p in tmp_path.iterdir()) == [".res.lock", "res"]

@@ -168,6 +168,14 @@ def test_cli_writes_results(tmp_path):
     assert "## Plan boundary conditions (Table 4)" in report
     assert "## Side by side: `thesis` and `other`\n" in report
     assert "[`thesis`](./REPORT.md) | [`other`](../other/REPORT.md) |" in report
+    # stdout: a table of the worst robots, worst first, by the metrics just written
+    lines = proc.stdout.strip().splitlines()
+    assert lines[0] == "thesis, flatness control, 3 robots; worst tracking:"
+    flat = m["controllers"]["flatness"]
+    ranked = sorted(flat, key=lambda r: -flat[r]["position_error"]["max"])
+    assert [line.split()[0] for line in lines[2:5]] == ranked
+    assert lines[-1].startswith(f"wrote {out}: metrics.json, REPORT.md, timeseries.npz, formation.gif and ")
+    assert m["units"]["position_error"] == "m"
 
 
 @pytest.mark.parametrize(
