@@ -67,6 +67,7 @@ def animate(result_dir: Path, out: Path, controller: str | None = None, frames: 
 
     anim = animation.FuncAnimation(fig, draw, frames=len(idx), blit=False)
     out = Path(out)
+    writer: animation.AbstractMovieWriter
     if out.suffix == ".mp4":
         if shutil.which("ffmpeg") is None:
             raise ValueError("--out: .mp4 needs ffmpeg on the PATH (use .gif)")

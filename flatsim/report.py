@@ -81,7 +81,7 @@ def table6_verdict(metrics: dict) -> str:
     for name in ("pid_as_printed", "pid"):
         f1 = ctrl[name]["follower1"]
         gaps[name] = sum(_range_gap(f1[k], TABLE6["pid"][k]) for k in ("distance_error", "bearing_error"))
-    closer = min(gaps, key=gaps.get)
+    closer = min(gaps, key=lambda name: gaps[name])
     return (
         f"Table 6's PID ranges are closer to **{CONTROLLER_TITLES[closer]}** (summed gap of the range ends "
         f"{gaps[closer]:.3g} against {max(gaps.values()):.3g} for the other form)."
