@@ -250,7 +250,7 @@ def main(argv: list[str] | None = None) -> int:
         print(f"error: {text}", file=sys.stderr)
         return 3
     except Exception as exc:  # noqa: BLE001 -- one line instead of a traceback; FLATSIM_TRACEBACK=1 shows it
-        if _divergence_error(exc):
+        if isinstance(exc, _run_errors()):  # diverged, or the resources are not there
             print(f"error: {_one_line(exc)}", file=sys.stderr)
             return 3
         if os.environ.get("FLATSIM_TRACEBACK"):
@@ -262,17 +262,17 @@ def main(argv: list[str] | None = None) -> int:
         signal.signal(signal.SIGTERM, previous)
 
 
+def _run_errors() -> tuple[type[Exception], ...]:
+    """Errors of a run that could not complete (exit 3), imported only when one is raised."""
+    from flatsim.compiled import CompileError
+    from flatsim.schema import ResourceError
+    from flatsim.simulate import DivergenceError
+
+    return DivergenceError, ResourceError, CompileError
+
+
 def _one_line(exc: BaseException) -> str:
     return " ".join(str(exc).split())[:2000]
-
-
-def _divergence_error(exc: Exception) -> bool:
-    """Is ``exc`` the simulation's ``flatsim.simulate.DivergenceError`` (a RuntimeError subclass)?"""
-    try:
-        from flatsim.simulate import DivergenceError
-    except ImportError:
-        return False
-    return isinstance(exc, DivergenceError)
 
 
 if __name__ == "__main__":

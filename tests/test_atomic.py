@@ -47,7 +47,9 @@ def _old(folder: Path) -> None:
 
 
 def _is_old(folder: Path) -> bool:
-    return folder.is_dir() and {p.name: p.read_text() for p in folder.iterdir()} == OLD
+    if not folder.is_dir() or sorted(p.name for p in folder.iterdir()) != sorted(OLD):
+        return False  # a new result holds figures (binary): compare names before contents
+    return {p.name: p.read_text() for p in folder.iterdir()} == OLD
 
 
 def _siblings(folder: Path) -> list[str]:

@@ -10,9 +10,8 @@ from __future__ import annotations
 from typing import TYPE_CHECKING
 
 from flatsim.backend import CasadiBackend, CasadiExpr
-from flatsim.sim.closed_loop import ClosedLoop, robot_rates
+from flatsim.sim.closed_loop import ClosedLoop, follower_inputs, robot_rates
 from flatsim.sim.layout import BC, EXO, NOMINAL, STATE, N, P
-from flatsim.sim.references import follower_reference
 
 if TYPE_CHECKING:
     import casadi as ca
@@ -53,9 +52,7 @@ def casadi_rate(loop: ClosedLoop) -> ca.Function:
                              None, ca.SX(0))
     parent_bc = ca.SX.sym("parent", BC.size)
     pbc: list[CasadiExpr] = [parent_bc[k] for k in range(BC.size)]
-    l, phi = pc[P.l_phi]  # noqa: E741 (the dissertation's l)
-    ref, frame = follower_reference(B, pbc, l, phi, pc[P.follow_reference])
-    follower = robot_functions("follower_rates", parent_bc, ref, frame, pbc[BC.speed])
+    follower = robot_functions("follower_rates", parent_bc, *follower_inputs(B, pbc, pc))
 
     n, n_ol = team.n, max(1, len(team.open_loop))
     n_exo = team.n if loop.perturbations.random else 1

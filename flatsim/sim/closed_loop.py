@@ -71,6 +71,16 @@ def laws_of(kinds: npt.NDArray[np.int_]) -> frozenset[str]:
     return frozenset(LAW_NAMES[int(k)] for k in np.unique(kinds))
 
 
+def follower_inputs(B: Backend, parent_bc: Cols, params: Cols) -> tuple[Rows, Cols, Col]:
+    """What a follower's law takes from its parent's :data:`BC` broadcast: its reference rows
+    (eqs 28-30, on the parent's pose or relayed reference by ``follow``), the heading jet of
+    the frame they were built in, and the parent's speed (eq 68 as printed). The one place
+    this wiring is written: the NumPy team rate, the CasADi graph and the fused kernel use it."""
+    l, phi = params[P.l_phi]  # noqa: E741 (the dissertation's l)
+    ref, frame = follower_reference(B, parent_bc, l, phi, params[P.follow_reference])
+    return ref, frame, parent_bc[BC.speed]
+
+
 def robot_rates(B: Backend, X: Cols, ref: Rows, frame: Cols | None, lead_speed: Col, nominal: Cols, exo: Cols,
                 params: Cols, eps: Col, n_filter: Col, laws: frozenset[str], plant: Plant) -> tuple[Cols, Cols, Cols]:
     """Closed-loop rates of a set of robots with known references (columns, any backend).
@@ -176,9 +186,7 @@ def closed_loop_rate(B: Backend, loop: ClosedLoop, X: Cols, plan_rows: Rows, nom
             frame, lead_speed = None, B.full(n_s, 0.0)
         else:
             bc = [B.gather(B.concat([part[k] for part in bc_parts]), team.parent[s]) for k in range(BC.size)]
-            l, phi = Ps[P.l_phi]  # noqa: E741 (the dissertation's l)
-            ref, frame = follower_reference(B, bc, l, phi, Ps[P.follow_reference])
-            lead_speed = bc[BC.speed]
+            ref, frame, lead_speed = follower_inputs(B, bc, Ps)
         exo_s = [c[s] if len(c) == n else B.full(n_s, c[0]) for c in exo]
         rates, aux, bc_s = robot_rates(
             B, [c[s] for c in X], ref, frame, lead_speed, [c[s] for c in nominal], exo_s, Ps,

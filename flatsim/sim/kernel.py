@@ -35,11 +35,10 @@ import numpy as np
 from flatsim import compiled
 from flatsim.backend import CasadiBackend, CasadiExpr
 from flatsim.integrate import rk4_stages
-from flatsim.sim.closed_loop import ClosedLoop, robot_rates
+from flatsim.sim.closed_loop import ClosedLoop, follower_inputs, robot_rates
 from flatsim.sim.exogenous import NOISE_BLOCK, Exogenous
-from flatsim.sim.layout import AUX, BC, EXO, NOMINAL, STATE, P
+from flatsim.sim.layout import AUX, BC, EXO, NOMINAL, STATE, N, P
 from flatsim.sim.plant import Plant
-from flatsim.sim.references import follower_reference
 
 if TYPE_CHECKING:
     import casadi as ca
@@ -55,6 +54,8 @@ OPENMP = ("-fopenmp",)
 CHUNK_BYTES = 64 * 2**20
 #: most steps per chunk (a multiple of the noise block, so random draws are made once)
 MAX_CHUNK = 8 * NOISE_BLOCK
+#: a leader's plan input per stage: rows F_d..F_d''' and the snap F_d^(4), (x, y) pairs
+PLAN_WIDTH = 10
 #: robots per thread below which a group runs on fewer threads (a thread's share of a small
 #: group is shorter than the wait for a descheduled thread at the group's closing barrier)
 MIN_ROBOTS_PER_THREAD = 16
@@ -109,7 +110,7 @@ def _robot_step(plant: Plant, laws: frozenset[str], epsilon: float, pid_filter: 
     if is_follower:
         sources = [ca.SX.sym("parent", 4 * BC.size)]
     else:
-        sources = [ca.SX.sym(f"plan{i}", 8) for i in range(3)]
+        sources = [ca.SX.sym(f"plan{i}", PLAN_WIDTH) for i in range(3)]
     broadcasts: list[CasadiExpr] = []
     stage = iter(range(4))  # rk4_stages calls the rate at stages 1, 2, 3, 4 in this order
 
@@ -117,16 +118,15 @@ def _robot_step(plant: Plant, laws: frozenset[str], epsilon: float, pid_filter: 
         """The closed-loop rate at RK4 stage ``next(stage)`` (half-step input ``half``)."""
         s = next(stage)
         assert STAGE_HALF[s] == half
+        frame: list[CasadiExpr] | None
         if is_follower:
             pbc: list[CasadiExpr] = [sources[0][s * BC.size + k] for k in range(BC.size)]
-            l, phi = pc[P.l_phi]  # noqa: E741 (the dissertation's l)
-            ref = follower_reference(B, pbc, l, phi)
-            lead_speed, lead_rate = pbc[BC.speed], pbc[BC.theta_dot]
+            ref, frame, lead_speed = follower_inputs(B, pbc, pc)
         else:
             plan = sources[half]
-            ref = [[plan[2 * r], plan[2 * r + 1]] for r in range(4)]
-            lead_speed = lead_rate = ca.SX(0)
-        rates, aux, bc = robot_rates(B, [y[i] for i in range(len(STATE))], ref, lead_speed, lead_rate,
+            ref = [[plan[2 * r], plan[2 * r + 1]] for r in range(PLAN_WIDTH // 2)]
+            frame, lead_speed = None, ca.SX(0)
+        rates, aux, bc = robot_rates(B, [y[i] for i in range(len(STATE))], ref, frame, lead_speed,
                                      [nom[half][i] for i in range(len(NOMINAL))],
                                      [exo[half][i] for i in range(len(EXO))], pc, ca.SX(epsilon),
                                      ca.SX(pid_filter), laws, plant)
@@ -216,7 +216,7 @@ CASADI_SYMBOL_EXPORT int flatsim_kernel_group(
       if (follower) {{
         arg[a++] = bcbuf + (j * n_par + bc_slot[parent[i]]) * NBC4;
       }} else {{
-        for (s = 0; s < 3; ++s) arg[a++] = plan + half[s] * 8;
+        for (s = 0; s < 3; ++s) arg[a++] = plan + half[s] * {plan_width};
       }}
       for (s = 0; s < 3; ++s) arg[a++] = ol >= 0 ? nominal + (half[s] * n_ol + ol) * NNOM : ZERO_NOMINAL;
       arg[a++] = exo0 + (j * n_exo + e) * NEXO;
@@ -262,6 +262,7 @@ def kernel_source(functions: dict[tuple[bool, bool], ca.Function]) -> str:
     fs = list(functions.values())
     cases = "\n".join(f"    case {KINDS.index(kind)}: return {f.name()};" for kind, f in functions.items())
     driver = DRIVER.format(nx=len(STATE), naux=len(AUX), nbc4=4 * BC.size, np=P.size, nnom=len(NOMINAL),
+                           plan_width=PLAN_WIDTH,
                            nexo=len(EXO), sz_arg=max(f.sz_arg() for f in fs), sz_res=max(f.sz_res() for f in fs),
                            sz_iw=max(f.sz_iw() for f in fs), sz_w=max(f.sz_w() for f in fs), cases=cases)
     return source + driver
@@ -404,7 +405,9 @@ def integrate_kernel(kernel: Kernel, loop: ClosedLoop, X0: FloatArray, plan_jets
     team = loop.team
     n, n_steps = team.n, loop.n_steps
     n_threads = n_threads or threads()
-    plan = np.ascontiguousarray(plan_jets.reshape(len(plan_jets), 8), dtype=np.float64)
+    # the plan rows F_d..F_d''' and its snap F_d^(4) (carried in every NOMINAL row)
+    plan = np.ascontiguousarray(np.concatenate([plan_jets.reshape(len(plan_jets), 8), nominal[:, 0, N.plan_snap]],
+                                               axis=1), dtype=np.float64)
     nom = np.ascontiguousarray(nominal, dtype=np.float64)
     n_half, n_ol = len(plan), nom.shape[1]
     ol_index = np.full(n, -1, dtype=np.int64)

@@ -78,7 +78,7 @@ class Result:
 
 
 def run(scenario: Scenario | str, backend: str = "casadi", compiled: bool | None = None,
-        check_step: bool = True) -> Result:
+        check_step: bool = True, check_diverged: bool = True) -> Result:
     """Simulate every controller of ``scenario`` and compute its metrics.
 
     Parameters
@@ -95,6 +95,10 @@ def run(scenario: Scenario | str, backend: str = "casadi", compiled: bool | None
     check_step : bool
         Re-run a subsample at twice the step (:func:`step_warnings`) to warn when the
         reported errors are not converged in the step.
+    check_diverged : bool
+        Raise :class:`DivergenceError` for a diverging run (default); ``False`` returns the
+        result as it is (non-finite states included), for callers that record divergence
+        per controller themselves (sweeps).
 
     ``result.metrics["warnings"]`` lists one-line warnings (:func:`chain_warnings`,
     :func:`step_warnings`). Raises :class:`DivergenceError` (a ``RuntimeError``) when a state
@@ -126,7 +130,8 @@ def run(scenario: Scenario | str, backend: str = "casadi", compiled: bool | None
     else:
         rec = integrate_numpy(loop, X0, plan_jets, nominal, delayed)
     times: FloatArray = np.asarray(rec.steps * loop.h, dtype=np.float64)
-    check_divergence(loop, rec.X, times)
+    if check_diverged:
+        check_divergence(loop, rec.X, times)
     result = collect(sc, team, plan, times, rec.X, rec.aux)
     warnings = chain_warnings(result)
     if check_step:

@@ -67,7 +67,7 @@ def shape_error(result, controller: str, robot: str) -> np.ndarray:
     f = {f.name: f for f in result.scenario.followers}[robot]
     states = result.states[controller]
     dl, dphi = formation_errors(states[f.parent][:, :3], states[robot][:, :2], (f.l, f.phi))
-    lm = f.l + dl
+    lm = f.l - dl  # dl = l - l_m (eq 49 sign: reference - measured)
     return np.sqrt(np.maximum(lm**2 + f.l**2 - 2 * f.l * lm * np.cos(dphi), 0.0))
 
 
@@ -118,7 +118,10 @@ def run_one(spec: dict, backend: str = "casadi", diverged_above: float = 10.0) -
     try:
         with warnings.catch_warnings(), np.errstate(all="ignore"):
             warnings.simplefilter("ignore", RuntimeWarning)
-            rows = metric_rows(simulate.run(sc, backend=backend), diverged_above)
+            # a sweep records divergence per controller (status "diverged") and measures no step
+            # convergence per run (its studies state their step; see docs/ROBUSTNESS.md)
+            result = simulate.run(sc, backend=backend, check_step=False, check_diverged=False)
+            rows = metric_rows(result, diverged_above)
     except Exception as exc:  # noqa: BLE001 (a failed run is a result, the sweep goes on)
         reason = _one_line(exc)
         robots = ["leader", *(f.name for f in sc.followers)]
