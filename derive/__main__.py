@@ -31,11 +31,16 @@ def main(argv: list[str] | None = None) -> int:
             file=sys.stderr,
         )
     start = time.perf_counter()
+    # one line before the long silent step (SymPy derivation, CSE and the errata: about 10 s)
+    print(f"derive: deriving the model and the errata with SymPy {sympy.__version__} ...", file=sys.stderr, flush=True)
     files = render()
     if args.check:
         problems = compare(files, args.out)
         for p in problems:
             print(f"derive: {p}", file=sys.stderr)
+        if not problems:
+            print(f"derive: {args.out} is up to date ({len(files)} files, {time.perf_counter() - start:.1f} s)",
+                  file=sys.stderr)
         return 1 if problems else 0
     write(files, args.out)
     print(f"derive: wrote {len(files)} files to {args.out} in {time.perf_counter() - start:.1f} s")
