@@ -232,6 +232,7 @@ def main(argv: list[str] | None = None) -> int:
     """``flatsim SUBCOMMAND ...``: the exit status (0; 1 failed check or internal error; 2 bad input; 3 diverged or
     out of resources; 130 interrupted)."""
     args = build_parser().parse_args(argv)
+    os.environ.setdefault("MPLBACKEND", "Agg")  # files only, no window (a user's MPLBACKEND wins)
     previous = signal.signal(signal.SIGTERM, _on_sigterm)
     try:
         return int(args.func(args))

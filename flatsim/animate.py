@@ -10,10 +10,7 @@ from __future__ import annotations
 import shutil
 from pathlib import Path
 
-import matplotlib
-
-matplotlib.use("Agg")
-import matplotlib.pyplot as plt  # noqa: E402
+import matplotlib.pyplot as plt  # the CLI selects Agg (MPLBACKEND); notebooks keep their inline backend
 import numpy as np  # noqa: E402
 from matplotlib import animation  # noqa: E402
 

@@ -67,7 +67,8 @@ def _require_control() -> tuple[ModuleType, ModuleType]:
         import control as ct
         from control import flatsys
     except ImportError as exc:  # pragma: no cover - exercised only without the extra
-        raise ImportError("flatsim.interop needs python-control: pip install 'flatsim[interop]'") from exc
+        raise ImportError("flatsim.interop needs python-control: pip install control "
+                          "(or pip install -e '.[interop]' from a clone)") from exc
     return ct, flatsys
 
 

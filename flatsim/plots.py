@@ -9,10 +9,7 @@ from __future__ import annotations
 
 from pathlib import Path
 
-import matplotlib
-
-matplotlib.use("Agg")
-import matplotlib.pyplot as plt  # noqa: E402
+import matplotlib.pyplot as plt  # the CLI selects Agg (MPLBACKEND); notebooks keep their inline backend
 import numpy as np  # noqa: E402
 
 from flatsim import model  # noqa: E402

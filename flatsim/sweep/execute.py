@@ -231,7 +231,8 @@ def run_on_dask(todo: list[Chunk], sweep: Sweep, address: str, workers: int,
     try:
         from dask.distributed import Client, LocalCluster, as_completed
     except ImportError:
-        raise SweepError("--dask: dask.distributed is not installed (pip install 'flatsim[dask]')") from None
+        raise SweepError("--dask: dask.distributed is not installed (pip install 'dask[distributed]', "
+                         "or pip install -e '.[dask]' from a clone)") from None
     cluster = None
     if address == "local":
         where = {"host": "127.0.0.1"} if processes else {}  # threads talk in-process, no sockets

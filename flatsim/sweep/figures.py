@@ -15,9 +15,6 @@ def study_figure(sweep: Sweep, study: Study, rows: list[dict], path: Path) -> bo
     """Metric against the study's parameter, one line per controller (median over repeats
     of the worst follower) with a band spanning every follower and repeat; the criteria
     thresholds dashed. False (nothing drawn) without a numeric parameter."""
-    import matplotlib
-
-    matplotlib.use("Agg")
     import matplotlib.pyplot as plt
     import matplotlib.ticker
 

@@ -103,7 +103,8 @@ def write_outputs(sweep: Sweep, rows: list[dict], out: Path) -> list[str]:
     if write_parquet(rows, cols, out / "results.parquet"):
         written.append("results.parquet")
     else:
-        print("note: results.parquet not written: pyarrow is not installed (pip install 'flatsim[parquet]')",
+        print("note: results.parquet not written: pyarrow is not installed "
+              "(pip install pyarrow, or pip install -e '.[parquet]' from a clone)",
               file=sys.stderr)
     figures = {}
     for study in sweep.studies:
