@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import json
 import os
+import shutil
 import signal
 import subprocess
 import sys
@@ -41,7 +42,9 @@ OLD = {"metrics.json": '{"scenario": "old", "controllers": {}}\n', "REPORT.md": 
 
 
 def _old(folder: Path) -> None:
-    folder.mkdir(parents=True, exist_ok=True)
+    """``folder`` holding exactly the old result (whatever an earlier trial left there)."""
+    shutil.rmtree(folder, ignore_errors=True)
+    folder.mkdir(parents=True)
     for name, text in OLD.items():
         (folder / name).write_text(text)
 
