@@ -41,6 +41,7 @@ check-generated: $(DEV)
 # The review stage (review/): measures with flatsim what needs a simulation, writes docs/ERRATA.md, docs/errata.json.
 review: $(RUNTIME)
 	$(PY) -m review
+	$(PY) -m review.string_stability
 
 lint: $(DEV)
 	$(PY) -m ruff check .
