@@ -41,7 +41,7 @@ DEPTH = 3
 #: m, follower 1's sideways start offset on the straight plan: a deviation set by the study,
 #: not by RK4 truncation (1e-14 m at dt = 1 ms), small enough for the linear regime
 SEED = 1e-6
-BASE = {"epsilon": 0.01, "spacing": 0.4, "duration": 15.0}
+BASE: dict[str, Any] = {"epsilon": 0.01, "spacing": 0.4, "duration": 15.0}
 EPSILONS = (0.005, 0.01, 0.02, 0.05)
 SPACINGS = (0.2, 0.4, 0.8)
 DURATIONS = (15.0, 30.0)
@@ -100,7 +100,7 @@ def measure() -> dict[str, Any]:
         out["spacing"] += [(s, follow, errs(follow, spacing=s)) for s in SPACINGS]
         out["duration"] += [(d, follow, errs(follow, duration=d)) for d in DURATIONS]
     out["dt_check"] = [(follow, errs(follow), link_errors(follow, **BASE, dt=DT / 2)) for follow in FOLLOWS]
-    lin = {**BASE, "plan": "straight", "seed": SEED}
+    lin: dict[str, Any] = {**BASE, "plan": "straight", "seed": SEED}
     out["linear"] = [(e, follow, link_errors(follow, **{**lin, "epsilon": e})) for follow in FOLLOWS for e in EPSILONS]
     out["linear_spacing"] = [(s, link_errors("pose", **{**lin, "spacing": s})) for s in SPACINGS]
     out["linear_check"] = [("dt/2", link_errors("pose", **lin, dt=DT / 2)),
@@ -131,10 +131,10 @@ def figure(data: dict[str, Any], path: Path) -> None:
             ax.plot(SPACINGS, [gains(e)[0] for _, e in data["linear_spacing"]], "-", marker="s",
                     color="tab:purple", label="pose, straight (linear): link 1->2")
         if axis != "duration":
-            xs = EPSILONS if axis == "epsilon" else SPACINGS
+            grid = EPSILONS if axis == "epsilon" else SPACINGS
             pred = [predicted_gain(x if axis == "epsilon" else BASE["epsilon"],
-                                   x if axis == "spacing" else BASE["spacing"], rho0) for x in xs]
-            ax.plot(xs, pred, ":", color="k", label="estimate l rho0_y / (2 eps)")
+                                   x if axis == "spacing" else BASE["spacing"], rho0) for x in grid]
+            ax.plot(grid, pred, ":", color="k", label="estimate l rho0_y / (2 eps)")
         ax.set_xscale("log")
         ticks = {"epsilon": EPSILONS, "spacing": SPACINGS, "duration": DURATIONS}[axis]
         ax.set_xticks(ticks, [f"{t:g}" for t in ticks])
