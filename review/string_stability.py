@@ -144,7 +144,8 @@ def figure(data: dict[str, Any], path: Path) -> None:
         ax.grid(True, which="both", alpha=0.3)
     axes[0].set_ylabel("per-link gain  e[k+1] / e[k]")
     axes[0].legend(fontsize=7)
-    fig.suptitle(f"{DEPTH}-deep column chain, turning rest-to-rest plan, dt = {DT * 1e3:g} ms", fontsize=10)
+    fig.suptitle(f"{DEPTH}-deep column chain, dt = {DT * 1e3:g} ms: turning rest-to-rest plan (circles), "
+                 f"straight plan with a {SEED:g} m seed (squares)", fontsize=10)
     fig.tight_layout()
     write_atomic(path, lambda p: fig.savefig(p, dpi=90, format="png", metadata={"Software": None}))
     plt.close(fig)
@@ -174,13 +175,14 @@ def render(data: dict[str, Any]) -> str:
         "## Setup",
         "",
         f"A {DEPTH}-deep column chain (`formation({DEPTH}, \"column\", topology=\"chain\")`): follower k follows",
-        "follower k-1 at `(l, phi) = (spacing, pi)`, follower 1 follows the leader. The leader flies the",
+        "follower k-1, `spacing` straight behind it; follower 1 follows the leader. The leader flies the",
         "heading-aware rest-to-rest plan of `thesis-corrected` from `[0, 0, 0]` to `[1.5, 0.5, 0]` (it turns",
         "while it starts from rest), kinematic plant, follower flatness gains "
         f"`rho0_x = {rho0_x:g}, rho0_y = {rho0_y:g}` (thesis",
         f"follower 1), every robot started on its reference at rest, RK4 step dt = {DT * 1e3:g} ms.",
-        "\"Link k max\" is follower k's max position error against the reference it builds (eq 27 from its",
-        "parent's broadcast), the `position_error` metric; \"gain k->k+1\" is link k+1's max over link k's.",
+        "\"Link k max\" is follower k's max position error against the reference it builds (eq 27) from",
+        "what its parent broadcasts (its pose, or its reference), the `position_error` metric;",
+        "\"gain k->k+1\" is link k+1's max over link k's.",
         f"Base case: epsilon = {BASE['epsilon']:g} m/s, spacing = {BASE['spacing']:g} m, "
         f"duration = {BASE['duration']:g} s; each table varies one of them.",
         "`follow = \"pose\"` is predecessor following (the thesis's design: each reference from the parent's",
