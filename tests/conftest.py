@@ -1,9 +1,30 @@
-"""Shared fixtures: seeded random draws of states, torques, parameters and flat jets."""
+"""Shared fixtures: seeded random draws of states, torques, parameters and flat jets.
+
+Hypothesis profiles (issue 18): ``ci`` (loaded by default) is derandomised, so every CI run
+draws the same examples, with 100 examples per test unless a test asks for more, no
+deadline (2 shared cores make timings meaningless) and no example database; ``nightly``
+(``HYPOTHESIS_PROFILE=nightly``) draws 1000 fresh random examples per test. A test's own
+``@settings(max_examples=...)`` still overrides the profile's count.
+"""
 
 from __future__ import annotations
 
+import os
+
 import numpy as np
 import pytest
+from hypothesis import HealthCheck, settings
+
+settings.register_profile(
+    "ci", derandomize=True, max_examples=100, deadline=None, database=None, print_blob=True,
+    suppress_health_check=[HealthCheck.too_slow],
+)
+settings.register_profile(
+    "nightly", derandomize=False, max_examples=1000, deadline=None, print_blob=True,
+    suppress_health_check=[HealthCheck.too_slow],
+)
+settings.register_profile("dev", max_examples=20, deadline=None)
+settings.load_profile(os.environ.get("HYPOTHESIS_PROFILE", "ci"))
 
 
 @pytest.fixture
