@@ -76,6 +76,21 @@ def test_wrap_angle_by_hand(a: float, wrapped: float) -> None:
     assert float(wrap_angle(a)) == pytest.approx(wrapped, abs=1e-12)
 
 
+def test_wrap_angle_edges_of_the_interval() -> None:
+    """Just above pi the mod rounds to 2 pi: the result is pi, not -pi; angles already in
+    (-pi, pi] come back bit for bit (1e-20 would become 0 through pi - (pi - a)); a float32
+    or integer input gives float64, as documented."""
+    above = np.nextafter(math.pi, 4.0)
+    assert float(wrap_angle(above)) == math.pi
+    assert float(wrap_angle(-math.pi)) == math.pi
+    for a in (1e-20, -1e-20, 0.1, -3.0, math.pi, np.nextafter(-math.pi, 0.0)):
+        assert float(wrap_angle(a)) == a
+    assert wrap_angle(np.float32(0.5)).dtype == np.float64
+    assert wrap_angle(np.array([1, 7], dtype=np.int64)).dtype == np.float64
+    w = wrap_angle(np.linspace(-50.0, 50.0, 10001))
+    assert np.all(w > -math.pi) and np.all(w <= math.pi)
+
+
 @pytest.mark.parametrize("below", [0.0, 1e-12, -1e-12])
 @pytest.mark.parametrize("phi_ref", [math.pi, -math.pi])
 def test_follower_at_bearing_pi_measures_zero(below: float, phi_ref: float) -> None:
