@@ -15,10 +15,9 @@ import subprocess
 import sys
 from pathlib import Path
 
+import control  # noqa: F401  (the test extra's own dependencies: missing must fail CI, not skip)
 import pytest
-
-pytest.importorskip("scipy")
-pytest.importorskip("control")
+import scipy  # noqa: F401
 
 ROOT = Path(__file__).resolve().parents[1]
 STATES = {"x", "y", "theta", "v", "omega"}

@@ -19,7 +19,9 @@ import threading
 import time
 from pathlib import Path
 
+import distributed  # the test extra's own dependency: missing must fail, not skip
 import numpy as np
+import pyarrow.parquet as pq
 import pytest
 
 from flatsim import scenarios, simulate
@@ -212,7 +214,6 @@ def test_table_layout_csv_and_parquet_agree(smoke):
     rows = sw.read_csv(out / "results.csv")
     assert list(rows[0]) == sw.columns(s)
     assert len(rows) == 4 * 2 * 3  # runs x controllers x robots
-    pq = pytest.importorskip("pyarrow.parquet")
     table = pq.read_table(out / "results.parquet").to_pylist()
     assert len(table) == len(rows)
     for a, b in zip(rows, table, strict=True):
@@ -231,7 +232,6 @@ def test_same_seeds_same_table_in_process_on_workers_and_on_dask(smoke, tmp_path
     s, _, reference = smoke
     sw.run_sweep(s, tmp_path / "workers", workers=2, progress=False)
     assert (tmp_path / "workers" / "results.csv").read_bytes() == reference
-    distributed = pytest.importorskip("distributed")
     with distributed.LocalCluster(n_workers=1, threads_per_worker=1, processes=False,
                                   dashboard_address=None) as cluster:
         sw.run_sweep(s, tmp_path / "dask", dask=cluster.scheduler_address, chunk_size=1, progress=False)
@@ -239,7 +239,6 @@ def test_same_seeds_same_table_in_process_on_workers_and_on_dask(smoke, tmp_path
 
 
 def test_cli_dask_local_cluster(smoke, tmp_path, capsys):
-    pytest.importorskip("distributed")
     _, _, reference = smoke
     assert main(["sweep", "smoke", "--out", str(tmp_path), "--dask", "local", "--workers", "1",
                  "--no-progress"]) == 0
@@ -582,7 +581,6 @@ class _Silent:
 
 @pytest.mark.parametrize("peer", ["silent", "http", "tls", "inproc", "scheme", "closed"])
 def test_a_dask_address_that_is_no_scheduler_fails_in_time_with_one_line(peer):
-    pytest.importorskip("distributed")
     server = _Silent(b"HTTP/1.0 200 OK\r\nContent-Length: 2\r\n\r\nhi" if peer == "http" else b"")
     address = {"tls": "tls://127.0.0.1:1", "inproc": "inproc://nothing", "scheme": "http://127.0.0.1:1",
                "closed": "tcp://127.0.0.1:1"}.get(peer, server.address)
