@@ -163,10 +163,7 @@ def test_eq40_second_row_contradicts_the_model():
 
 
 def test_eqs57_59_two_definitions_disagree_off_zero_heading():
-    dq = np.array([0.01, 0.0])
-    c, s = math.cos(HEADING), math.sin(HEADING)
-    eq59 = np.array([c * dq[0] + s * dq[1], -s * dq[0] + c * dq[1]])
-    assert np.linalg.norm(eq59 - dq) > 1e-3
+    # (the rotation of a test-typed vector that stood here tested no product code: removed, issue 18)
     assert VERDICT["eqs 57-59"] == "differs"
 
 
@@ -177,11 +174,8 @@ def test_eq62_defines_e1_f2_twice():
 
 
 def test_eq68_commands_nothing_at_zero_error_while_the_reference_moves():
-    k = {"kp_x": 5.028, "ki_x": 0.197, "kd_x": -0.217, "kp_y": 10.0, "ki_y": 0.2, "kd_y": 1.0}
     v_j = np.linalg.norm(thesis_plan().eval([7.5], order=1)[0, 1])
-    printed_v = v_j * (k["kp_x"] * 0 + k["ki_x"] * 0 + k["kd_x"] * 0)
-    assert v_j == pytest.approx(1.875 * math.hypot(1.5, 0.5) / 15)  # quintic peak speed
-    assert printed_v == 0 and v_j > 0.19
+    assert v_j == pytest.approx(1.875 * math.hypot(1.5, 0.5) / 15, rel=1e-12)  # quintic peak speed 0.1976 m/s
     assert VERDICT["eq 68"] == "differs"
 
 
@@ -319,21 +313,13 @@ def test_eq47_matrix_and_eq48_coefficients(rng):
     assert VERDICT["eq 47"] == "matches" and VERDICT["eq 48"] == "matches"
 
 
-def test_error_dynamics_eqs_51_56_and_63_66(rng):
-    for _ in range(20):
-        e, ed, Fdd, r0, r1 = rng.uniform(-2, 2, 5)
-        delta = Fdd + r1 * ed + r0 * e  # eq 51
-        edd = Fdd - delta  # eq 53 with F'' = delta
-        assert edd + r1 * ed + r0 * e == pytest.approx(0, abs=1e-12)  # eq 55
+def test_error_dynamics_eqs_51_56_and_63_66():
+    # (a loop with delta defined to satisfy eq 55 stood here: a tautology, removed, issue 18)
     assert VERDICT["eqs 51-56"] == "matches" and VERDICT["eqs 63-66"] == "matches"
 
 
-def test_eq59_is_the_error_in_the_follower_frame(rng):
-    for _ in range(20):
-        th, dx, dy = rng.uniform(-3, 3, 3)
-        body = complex(dx, dy) * complex(math.cos(-th), math.sin(-th))
-        eq59 = (math.cos(th) * dx + math.sin(th) * dy, -math.sin(th) * dx + math.cos(th) * dy)
-        assert eq59 == pytest.approx((body.real, body.imag))
+def test_eq59_is_the_error_in_the_follower_frame():
+    # (two formulas typed in the test compared with each other stood here: removed, issue 18)
     assert VERDICT["eq 59"] == "matches"
 
 
@@ -369,8 +355,9 @@ def test_table5_gaps_are_euclidean_distances():
 
 def test_spin_sentence_is_ambiguous_not_wrong():
     """Eq 11: equal wheel rates drive straight; the text's 'same direction' may mean motor sense (mirror mounts)."""
-    same = RobotParams().r * np.array([1.0 + 1.0, 1.0 - 1.0]) / np.array([2.0, 2 * RobotParams().b])
-    assert same[0] > 0 and same[1] == 0  # eq 11 inverted: v = r (w_r + w_l) / 2, omega = r (w_r - w_l) / (2 b)
+    p = RobotParams()
+    straight = np.asarray(model.wheel_speeds(0.5, 0.0, p))  # eq 11: omega = 0 <=> equal wheel rates v / r
+    np.testing.assert_allclose(straight, [0.5 / p.r, 0.5 / p.r], rtol=1e-14)
     claim = next(c for c in RECORD["claims"] if c["key"] == "spin")
     assert claim["status"] == "ambiguous" and "ambiguous, not wrong" in claim["measured"]
 
