@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+import math
 import subprocess
 import sys
 
@@ -97,7 +98,9 @@ def test_flatness_followers_converge_and_pid_as_printed_keeps_a_standing_error(t
     for robot in ("follower1", "follower2"):
         assert abs(m["flatness"][robot]["distance_error"]["final"]) < 1e-4
         assert abs(m["flatness"][robot]["bearing_error"]["final"]) < 1e-4
-        assert m["pid_as_printed"][robot]["position_error"]["final"] > 0.05
+        # standing error, yet bounded: below the plan's straight-line length hypot(1.5, 0.5) = 1.58 m
+        # (a diverging controller, which also passes "> 0.05", fails here)
+        assert 0.05 < m["pid_as_printed"][robot]["position_error"]["final"] < math.hypot(1.5, 0.5)
 
 
 def test_backends_agree():
