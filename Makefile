@@ -67,3 +67,10 @@ robustness: $(ROBUSTENV)
 
 clean:
 	rm -rf $(VENV) results build *.egg-info
+
+# Mutation testing (issue 18, tools/mutants.py): mutmut over the core modules, one shard per module, the regeneration
+# check excluded; the table of docs/MUTATION.md comes from this output.
+.PHONY: mutants
+mutants: $(DEV)
+	$(PY) -c "import mutmut" 2>/dev/null || $(PY) -m pip install -q 'mutmut==3.8.1'
+	$(PY) tools/mutants.py --out /tmp/flatsim-mutants --json /tmp/flatsim-mutants/mutants.json

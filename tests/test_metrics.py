@@ -1,0 +1,72 @@
+"""flatsim.metrics on a hand-built team trajectory: every number of ``metrics.json``
+(position, distance and bearing errors, formation error, closest approach, safety warning)
+computed by hand from four samples, eq 27 for ``(l, phi)`` and eq 49's sign."""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+from types import SimpleNamespace
+
+import numpy as np
+import pytest
+
+from flatsim import metrics, scenarios
+
+T = np.array([0.0, 1.0, 2.0, 3.0])
+#: follower1 (l = 1, phi = 0, reference (-1, 0)): on it, 3 m behind, at (-1, 1), 1 m ahead (bearing pi)
+F1 = np.array([[-1.0, 0.0], [-3.0, 0.0], [-1.0, 1.0], [1.0, 0.0]])
+
+
+def _result(safety_radius: float) -> SimpleNamespace:
+    base = scenarios.load("thesis")
+    f1, f2 = (dataclasses.replace(f, l=l_, phi=0.0, parent="leader") for f, l_ in zip(base.followers, (1.0, 2.0),
+                                                                                       strict=True))
+    sc = dataclasses.replace(base, controllers=("flatness",), followers=(f1, f2), safety_radius=safety_radius)
+    zeros = np.zeros((4, 2))
+
+    def st(xy: np.ndarray) -> np.ndarray:
+        return np.column_stack([xy, np.zeros(4), np.ones(4)])
+
+    f2xy = np.tile([-2.0, 0.0], (4, 1))
+    states = {"leader": st(zeros), "follower1": st(F1), "follower2": st(f2xy)}
+    refs = {"leader": zeros, "follower1": np.tile([-1.0, 0.0], (4, 1)), "follower2": f2xy}
+    return SimpleNamespace(scenario=sc, time=T, states={"flatness": states}, references={"flatness": refs},
+                           torques={})
+
+
+def test_team_metrics_by_hand() -> None:
+    m = metrics.team_metrics(_result(0.5))
+    f1 = m["controllers"]["flatness"]["follower1"]
+    pos = f1["position_error"]  # [0, 2, 1, 2]
+    assert (pos["min"], pos["max"], pos["final"]) == (0.0, 2.0, 2.0)
+    assert pos["rms"] == pytest.approx(1.5, rel=1e-15)
+    d = f1["distance_error"]  # l_ref - l = [0, 1 - 3, 1 - sqrt 2, 0]
+    assert d["min"] == pytest.approx(-2.0, abs=1e-15) and d["max"] == pytest.approx(0.0, abs=1e-15)
+    assert d["rms"] == pytest.approx(math.sqrt((4 + (1 - math.sqrt(2)) ** 2) / 4), rel=1e-14)
+    assert d["final"] == pytest.approx(0.0, abs=1e-15)
+    b = f1["bearing_error"]  # phi_ref - phi = [0, 0, pi/4, pi] (wrapped: -pi -> pi)
+    assert b["max"] == pytest.approx(math.pi, abs=1e-15) and b["final"] == pytest.approx(math.pi, abs=1e-15)
+    assert b["min"] == pytest.approx(0.0, abs=1e-15)
+    assert b["rms"] == pytest.approx(math.sqrt((math.pi**2 / 16 + math.pi**2) / 4), rel=1e-14)
+    # band max(2 % of |0|, 1 mm) = 1 mm: last outside at t = 2, so settled at t = 3; the bearing ends outside
+    assert d["settling_time"] == 3.0 and d["settling_band"] == metrics.SETTLING_FLOOR["distance"]
+    assert b["settling_time"] is None
+    f2 = m["controllers"]["flatness"]["follower2"]
+    assert f2["position_error"]["max"] == 0.0 and abs(f2["distance_error"]["max"]) < 1e-15
+    assert "distance_error" not in m["controllers"]["flatness"]["leader"]
+    team = m["team"]["flatness"]
+    assert team["formation_error_max"] == 2.0
+    assert team["formation_error_rms"] == pytest.approx(math.sqrt(9 / 8), rel=1e-15)
+    assert team["min_distance"] == pytest.approx(1.0, rel=1e-15) and team["min_distance_time"] == 0.0
+    assert team["min_distance_pair"] == ["leader", "follower1"]
+    assert team["first_below_safety_radius"] is None and metrics.safety_warnings(m) == []
+
+
+def test_safety_warning_first_instant_below_the_radius() -> None:
+    """Radius 1.2 m: pairs 1 m apart at t = 0 are inside it; radius 1 m is not crossed (strict <)."""
+    m = metrics.team_metrics(_result(1.2))
+    assert m["team"]["flatness"]["first_below_safety_radius"] == 0.0
+    (line,) = metrics.safety_warnings(m)
+    assert "within 1 m" in line and "leader and follower1" in line
+    assert metrics.team_metrics(_result(1.0))["team"]["flatness"]["first_below_safety_radius"] is None
