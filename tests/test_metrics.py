@@ -22,7 +22,8 @@ def _result(safety_radius: float) -> SimpleNamespace:
     base = scenarios.load("thesis")
     f1, f2 = (dataclasses.replace(f, l=l_, phi=0.0, parent="leader") for f, l_ in zip(base.followers, (1.0, 2.0),
                                                                                        strict=True))
-    sc = dataclasses.replace(base, controllers=("flatness",), followers=(f1, f2), safety_radius=safety_radius)
+    sc = dataclasses.replace(base, controllers=("flatness",), followers=(f1, f2), safety_radius=safety_radius,
+                             perturbations=dataclasses.replace(base.perturbations, torque_limit=0.01))
     zeros = np.zeros((4, 2))
 
     def st(xy: np.ndarray) -> np.ndarray:
@@ -31,8 +32,11 @@ def _result(safety_radius: float) -> SimpleNamespace:
     f2xy = np.tile([-2.0, 0.0], (4, 1))
     states = {"leader": st(zeros), "follower1": st(F1), "follower2": st(f2xy)}
     refs = {"leader": zeros, "follower1": np.tile([-1.0, 0.0], (4, 1)), "follower2": f2xy}
+    #: follower1's wheel torques: at the 0.01 N m limit on [0, 1) and [2, 3), so saturated 2 s
+    tq = {r: np.zeros((4, 2)) for r in states}
+    tq["follower1"] = np.array([[0.01, 0.0], [0.0, 0.005], [0.01, -0.01], [0.0, 0.0]])
     return SimpleNamespace(scenario=sc, time=T, states={"flatness": states}, references={"flatness": refs},
-                           torques={})
+                           torques={"flatness": tq})
 
 
 def test_team_metrics_by_hand() -> None:
@@ -41,6 +45,10 @@ def test_team_metrics_by_hand() -> None:
     pos = f1["position_error"]  # [0, 2, 1, 2]
     assert (pos["min"], pos["max"], pos["final"]) == (0.0, 2.0, 2.0)
     assert pos["rms"] == pytest.approx(1.5, rel=1e-15)
+    assert set(pos) == {"min", "max", "rms", "final"}  # no settling for positions
+    assert f1["torque"] == {"max_abs": 0.01, "saturated_time": 2.0}
+    assert m["controllers"]["flatness"]["leader"]["torque"] == {"max_abs": 0.0, "saturated_time": 0.0}
+    assert m["scenario"] == "thesis"
     d = f1["distance_error"]  # l_ref - l = [0, 1 - 3, 1 - sqrt 2, 0]
     assert d["min"] == pytest.approx(-2.0, abs=1e-15) and d["max"] == pytest.approx(0.0, abs=1e-15)
     assert d["rms"] == pytest.approx(math.sqrt((4 + (1 - math.sqrt(2)) ** 2) / 4), rel=1e-14)
@@ -51,7 +59,8 @@ def test_team_metrics_by_hand() -> None:
     assert b["rms"] == pytest.approx(math.sqrt((math.pi**2 / 16 + math.pi**2) / 4), rel=1e-14)
     # band max(2 % of |0|, 1 mm) = 1 mm: last outside at t = 2, so settled at t = 3; the bearing ends outside
     assert d["settling_time"] == 3.0 and d["settling_band"] == metrics.SETTLING_FLOOR["distance"]
-    assert b["settling_time"] is None
+    assert b["settling_time"] is None and b["settling_band"] == metrics.SETTLING_FLOOR["bearing"]
+    assert b["initial"] == 0.0 and d["initial"] == 0.0
     f2 = m["controllers"]["flatness"]["follower2"]
     assert f2["position_error"]["max"] == 0.0 and abs(f2["distance_error"]["max"]) < 1e-15
     assert "distance_error" not in m["controllers"]["flatness"]["leader"]
@@ -70,3 +79,9 @@ def test_safety_warning_first_instant_below_the_radius() -> None:
     (line,) = metrics.safety_warnings(m)
     assert "within 1 m" in line and "leader and follower1" in line
     assert metrics.team_metrics(_result(1.0))["team"]["flatness"]["first_below_safety_radius"] is None
+
+
+def test_torque_summary_two_samples() -> None:
+    """Two samples, the first at the limit: saturated for the one interval, 0.1 s."""
+    out = metrics.torque_summary(np.array([0.0, 0.1]), np.array([[0.0, -0.02], [0.0, 0.0]]), 0.02)
+    assert out == {"max_abs": 0.02, "saturated_time": 0.1}

@@ -27,7 +27,7 @@ ROOT = Path(__file__).resolve().parents[1]
 
 #: module -> the fast tests that state its facts (the regeneration check is never among them)
 SHARDS: dict[str, list[str]] = {
-    "flatsim/metrics.py": ["tests/test_promises.py", "tests/test_proximity.py"],
+    "flatsim/metrics.py": ["tests/test_metrics.py", "tests/test_promises.py", "tests/test_proximity.py"],
     "flatsim/integrate.py": ["tests/test_integrate.py", "tests/test_promises.py"],
     "flatsim/angles.py": ["tests/test_promises.py"],
     "flatsim/sim/exogenous.py": ["tests/test_exogenous.py", "tests/test_promises.py"],
