@@ -52,11 +52,12 @@ def test_rk4_stages_passes_first_stage_outputs() -> None:
 def test_rk4_times_and_shape() -> None:
     """rk4 keeps the array shape and uses each interval's own step (non-uniform grid)."""
     times = np.array([0.0, 0.1, 0.3, 0.35, 1.0])
-    out = rk4(lambda t, x: -x, np.ones((2, 3)), times)
+    x0 = np.arange(1.0, 7.0).reshape(2, 3)  # distinct rows: a rate read as out[0] would show
+    out = rk4(lambda t, x: -x, x0, times)
     assert out.shape == (5, 2, 3)
     hs = np.diff(times)
     expected = np.cumprod([1.0, *(1 - hs + hs**2 / 2 - hs**3 / 6 + hs**4 / 24)])
-    np.testing.assert_allclose(out[:, 1, 2], expected, rtol=1e-14)
+    np.testing.assert_allclose(out, expected[:, None, None] * x0, rtol=1e-14)
 
 
 def _casadi_rate() -> ca.Function:
@@ -96,3 +97,14 @@ def test_casadi_blocks_equal_repeated_steps() -> None:
     np.testing.assert_allclose(np.array(xb), np.array(x), rtol=1e-14)
     np.testing.assert_allclose(np.array(auxb), np.array(aux0), rtol=0)
     assert casadi_blocks(step, 1) is step
+
+
+def test_casadi_step_keeps_the_stage_input_shape() -> None:
+    """A (1, 2) stage input (one value per column): x' = s x column by column."""
+    X, S = ca.MX.sym("X", 1, 2), ca.MX.sym("S", 1, 2)
+    step = casadi_rk4_step(ca.Function("f", [X, S], [S * X, X]), 0.1)
+    assert step.size_in(1) == (1, 2)
+    x1, _ = step(ca.DM([[1.0, 1.0]]), ca.DM([[1.0, -1.0]]), ca.DM([[1.0, -1.0]]), ca.DM([[1.0, -1.0]]))
+    h = 0.1
+    np.testing.assert_allclose(np.array(x1), [[1 + h + h**2 / 2 + h**3 / 6 + h**4 / 24,
+                                               1 - h + h**2 / 2 - h**3 / 6 + h**4 / 24]], rtol=1e-15)
