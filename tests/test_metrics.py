@@ -18,11 +18,12 @@ T = np.array([0.0, 1.0, 2.0, 3.0])
 F1 = np.array([[-1.0, 0.0], [-3.0, 0.0], [-1.0, 1.0], [1.0, 0.0]])
 
 
-def _result(safety_radius: float) -> SimpleNamespace:
+def _result(safety_radius: float, f1xy: np.ndarray = F1, followers: bool = True) -> SimpleNamespace:
     base = scenarios.load("thesis")
     f1, f2 = (dataclasses.replace(f, l=l_, phi=0.0, parent="leader") for f, l_ in zip(base.followers, (1.0, 2.0),
                                                                                        strict=True))
-    sc = dataclasses.replace(base, controllers=("flatness",), followers=(f1, f2), safety_radius=safety_radius,
+    sc = dataclasses.replace(base, controllers=("flatness",), followers=(f1, f2) if followers else (),
+                             safety_radius=safety_radius,
                              perturbations=dataclasses.replace(base.perturbations, torque_limit=0.01))
     zeros = np.zeros((4, 2))
 
@@ -30,11 +31,13 @@ def _result(safety_radius: float) -> SimpleNamespace:
         return np.column_stack([xy, np.zeros(4), np.ones(4)])
 
     f2xy = np.tile([-2.0, 0.0], (4, 1))
-    states = {"leader": st(zeros), "follower1": st(F1), "follower2": st(f2xy)}
+    states = {"leader": st(zeros), "follower1": st(f1xy), "follower2": st(f2xy)}
     refs = {"leader": zeros, "follower1": np.tile([-1.0, 0.0], (4, 1)), "follower2": f2xy}
     #: follower1's wheel torques: at the 0.01 N m limit on [0, 1) and [2, 3), so saturated 2 s
     tq = {r: np.zeros((4, 2)) for r in states}
     tq["follower1"] = np.array([[0.01, 0.0], [0.0, 0.005], [0.01, -0.01], [0.0, 0.0]])
+    if not followers:
+        states, refs, tq = ({"leader": d["leader"]} for d in (states, refs, tq))
     return SimpleNamespace(scenario=sc, time=T, states={"flatness": states}, references={"flatness": refs},
                            torques={"flatness": tq})
 
@@ -85,3 +88,22 @@ def test_torque_summary_two_samples() -> None:
     """Two samples, the first at the limit: saturated for the one interval, 0.1 s."""
     out = metrics.torque_summary(np.array([0.0, 0.1]), np.array([[0.0, -0.02], [0.0, 0.0]]), 0.02)
     assert out == {"max_abs": 0.02, "saturated_time": 0.1}
+
+
+def test_settling_times_of_a_follower_that_settles() -> None:
+    """Follower 1 starts at (-1, 1) (errors 1 - sqrt 2 and pi/4) and sits on its reference from
+    t = 1: both errors settle at t = 1 (bands 2 % of the initial errors, above the floors)."""
+    f1 = np.array([[-1.0, 1.0], [-1.0, 0.0], [-1.0, 0.0], [-1.0, 0.0]])
+    m = metrics.team_metrics(_result(0.5, f1))["controllers"]["flatness"]["follower1"]
+    assert m["distance_error"]["settling_time"] == 1.0 and m["bearing_error"]["settling_time"] == 1.0
+    assert m["bearing_error"]["settling_band"] == pytest.approx(0.02 * math.pi / 4, rel=1e-14)
+    assert m["distance_error"]["settling_band"] == pytest.approx(0.02 * (math.sqrt(2) - 1), rel=1e-14)
+
+
+def test_a_team_of_one_has_no_closest_pair() -> None:
+    team = metrics.team_metrics(_result(0.5, followers=False))["team"]["flatness"]
+    assert team["min_distance"] is None and "formation_error_max" not in team
+
+
+def test_settling_band_default_has_no_floor() -> None:
+    assert metrics.settling_band(np.array([3.0, 0.0])) == pytest.approx(0.06, rel=1e-15)
