@@ -61,7 +61,7 @@ def polynomial_flat(coeffs: np.ndarray, t: np.ndarray) -> np.ndarray:
     return np.stack(rows, axis=-2)
 
 
-@settings(max_examples=6, deadline=None)
+@settings(max_examples=20, deadline=None)  # each example integrates 1500 RK4 steps
 @given(seed=st.integers(0, 2**32 - 1))
 def test_integrating_flat_torques_reproduces_flat_trajectory(seed):
     """Open-loop torques from flat_to_state drive the torque model exactly along F(t)."""

@@ -249,7 +249,7 @@ def test_check_limits_finds_the_maxima_between_samples():
     assert rep.ok  # no limits given
 
 
-@settings(max_examples=12, deadline=None)
+@settings(max_examples=24, deadline=None)  # each example runs check_limits on refined grids (about 1 s)
 @given(start=pose, goal=pose, which=st.sampled_from(["v", "omega", "wheel_speed", "torque", "all"]))
 def test_min_duration_meets_the_binding_limit_with_equality(start, goal, which):
     start, goal = np.array(start), np.array(goal)
