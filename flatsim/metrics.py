@@ -27,7 +27,7 @@ from flatsim.model import FloatArray
 from flatsim.proximity import closest_approach
 
 if TYPE_CHECKING:
-    from flatsim.sim.run import Result
+    from flatsim.sim.runner import Result
 
 #: fraction of the initial error that bounds the settling band
 SETTLING_FRACTION = 0.02

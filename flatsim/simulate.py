@@ -14,6 +14,6 @@ The machinery lives in :mod:`flatsim.sim`; this module is what users import.
 
 from flatsim.sim.layout import AUX, EXO, STATE
 from flatsim.sim.references import plan_for
-from flatsim.sim.run import BACKENDS, DivergenceError, Result, run
+from flatsim.sim.runner import BACKENDS, DivergenceError, Result, run
 
 __all__ = ["AUX", "BACKENDS", "EXO", "STATE", "DivergenceError", "Result", "plan_for", "run"]

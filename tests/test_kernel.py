@@ -39,7 +39,7 @@ def assert_runs_agree(a: simulate.Result, b: simulate.Result, atol: float = 1e-9
 
 
 def inputs(sc):
-    """What :func:`flatsim.sim.run.run` hands the integrators (bumpless start left out)."""
+    """What :func:`flatsim.sim.runner.run` hands the integrators (bumpless start left out)."""
     loop = ClosedLoop.of(sc)
     plan = plan_for(sc)
     half = np.linspace(0.0, sc.duration, 2 * loop.n_steps + 1)

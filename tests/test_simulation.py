@@ -278,3 +278,17 @@ def test_run_has_no_scenario_specific_post_step():
                        "leader": {"start": [0.0, 0.0, 0.0], "goal": [0.3, 0.1, 0.0],
                                   "flatness": {"rho0_x": 2.0, "rho1_x": 1.0, "rho0_y": 9.0, "rho1_y": 6.0}}})
     assert "corrected" not in simulate.run(sc, backend="numpy").metrics
+
+
+def test_no_public_name_shadows_a_submodule():
+    """``import flatsim.sim.runner as m`` must give the module: no package re-exports a
+    function under the name of one of its own submodules (``flatsim.sim.run`` once did)."""
+    import importlib
+    import pkgutil
+    import types
+
+    for package in ("flatsim", "flatsim.sim", "flatsim.planning", "flatsim.scenarios", "flatsim.sweep"):
+        pkg = importlib.import_module(package)
+        for info in pkgutil.iter_modules(pkg.__path__):
+            importlib.import_module(f"{package}.{info.name}")
+            assert isinstance(getattr(pkg, info.name), types.ModuleType), f"{package}.{info.name} is shadowed"

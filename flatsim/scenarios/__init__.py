@@ -8,16 +8,16 @@ raises :class:`ScenarioError` with one line naming the field, e.g.
 Modules: :mod:`~flatsim.scenarios.types` (the dataclasses and the names a field may take),
 :mod:`~flatsim.scenarios.parse` (``load``, ``from_mapping``, ``available``),
 :mod:`~flatsim.scenarios.formation_table` (the ``[formation]`` table) and
-:mod:`~flatsim.scenarios.builder` (``formation()``), :mod:`~flatsim.scenarios.dump` (``dump``, the
+:mod:`~flatsim.scenarios.builder` (``formation()``), :mod:`~flatsim.scenarios.serialize` (``dump``, the
 inverse of ``from_mapping``) and :mod:`~flatsim.scenarios.resources` (steps and the memory
 estimate checked before a run). Validation is :mod:`flatsim.schema`; the file reference is
 ``docs/SCENARIOS.md``.
 """
 
 from flatsim.scenarios.builder import formation
-from flatsim.scenarios.dump import dump
 from flatsim.scenarios.formation_table import DEFAULT_FLATNESS, DEFAULT_PID, Formation, expand_formation
 from flatsim.scenarios.parse import available, from_mapping, load, shipped_mapping, torque_level_from
+from flatsim.scenarios.serialize import dump
 from flatsim.scenarios.types import (
     CONTROLLERS,
     DEFAULT_DT,

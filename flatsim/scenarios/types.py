@@ -161,7 +161,7 @@ class Scenario:
 
     def to_toml(self) -> str:
         """This scenario as a scenario file (:func:`flatsim.scenarios.dump`); re-loading it gives an equal one."""
-        from flatsim.scenarios.dump import dump  # the writer sits above the types
+        from flatsim.scenarios.serialize import dump  # the writer sits above the types
 
         return dump(self)
 

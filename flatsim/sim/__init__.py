@@ -9,12 +9,12 @@
 - :mod:`~flatsim.sim.casadi_graph`: the closed loop as one CasADi Function.
 - :mod:`~flatsim.sim.kernel`: the fused per-robot RK4 kernel (generated C, OpenMP over robots).
 - :mod:`~flatsim.sim.integrators`: RK4 over the horizon on NumPy, the fused kernel, or CasADi mapaccum.
-- :mod:`~flatsim.sim.run`: :func:`run` a scenario into a :class:`Result`.
+- :mod:`~flatsim.sim.runner`: :func:`run` a scenario into a :class:`Result`.
 
 Users call :func:`flatsim.simulate.run`; this package is the machinery behind it.
 """
 
 from flatsim.sim.closed_loop import ClosedLoop
-from flatsim.sim.run import BACKENDS, Result, run
+from flatsim.sim.runner import BACKENDS, Result, run
 
 __all__ = ["BACKENDS", "ClosedLoop", "Result", "run"]
