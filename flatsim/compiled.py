@@ -326,7 +326,7 @@ def compile_functions(functions: list[ca.Function], name: str, team_size: int | 
         source = Path(tmp, f"{name}.c").read_text()
     lib = _prepare_dir(cache_dir()) / f"{name}_{cache_key(source, identity)}.so"
     if lib.exists() or lib.is_symlink():
-        reason = _verify(lib, lib.stem.rsplit("_", 1)[1])
+        reason = verify_library(lib)
         if reason is None:
             try:
                 loaded = _load(functions, lib)
@@ -334,11 +334,7 @@ def compile_functions(functions: list[ca.Function], name: str, team_size: int | 
                 return loaded
             except (CompileError, OSError) as exc:
                 reason = str(exc)
-        _warn(f"cached library {lib} rejected ({reason}); rebuilding it")
-        try:
-            _remove(lib, lib.with_suffix(".json"))
-        except OSError as exc:
-            raise CompileError(f"cannot remove the rejected {lib} ({exc.strerror})") from None
+        _reject(lib, reason)
     team = f" for a {team_size}-robot team" if team_size is not None else ""
     count = f"{len(functions)} function" + ("s" if len(functions) > 1 else "")
     _build(source, cc, identity, lib, f"the C backend{team} ({count})")
@@ -348,6 +344,15 @@ def compile_functions(functions: list[ca.Function], name: str, team_size: int | 
     except CompileError:
         _remove(lib, lib.with_suffix(".json"))  # the compiler's output itself is broken: not kept
         raise
+
+
+def _reject(lib: Path, reason: str) -> None:
+    """Remove a cached library that must not be loaded, with one warning line (it is rebuilt)."""
+    _warn(f"cached library {lib} rejected ({reason}); rebuilding it")
+    try:
+        _remove(lib, lib.with_suffix(".json"))
+    except OSError as exc:
+        raise CompileError(f"cannot remove the rejected {lib} ({exc.strerror})") from None
 
 
 def verify_library(lib: Path) -> str | None:
@@ -372,15 +377,14 @@ def build_shared(source: str, name: str, flags: tuple[str, ...], what: str) -> P
     identity = compiler_identity(cc)
     lib = _prepare_dir(cache_dir()) / f"{name}_{cache_key(source, identity, flags)}.so"
     if lib.exists() or lib.is_symlink():
-        reason = _verify(lib, lib.stem.rsplit("_", 1)[1])
+        reason = verify_library(lib)
         if reason is None:
             os.utime(lib)
             return lib
-        _warn(f"cached library {lib} rejected ({reason}); rebuilding it")
-        _remove(lib, lib.with_suffix(".json"))
+        _reject(lib, reason)
     _build(source, cc, identity, lib, what, flags)
     _clean(lib.parent, keep=lib.name)
-    reason = _verify(lib, lib.stem.rsplit("_", 1)[1])
+    reason = verify_library(lib)
     if reason is not None:
         raise CompileError(f"freshly built {lib} fails verification ({reason})")
     return lib
