@@ -78,26 +78,133 @@ def threads() -> int:
     return int(text)
 
 
+#: extra columns a parent sends per RK4 stage beside its :data:`BC` broadcast: cos and sin of
+#: its heading and of its relayed frame heading (the child's reference rotates by them)
+TRIG_WIDTH = 4
+#: a stage's broadcast in the kernel: :data:`BC` then the :data:`TRIG_WIDTH` trig columns
+BC_WIDTH = BC.size + TRIG_WIDTH
+#: columns appended to a robot's parameter row in the kernel: cos and sin of its bearing phi
+#: (eq 28's formation angle, constant per robot: computed once, not at every stage)
+PARAM_WIDTH = P.size + 2
+#: parameter columns that are structural (0/1 selections): when every robot of a kind of step
+#: has the same value it is compiled in as a constant (the blends of the other laws vanish)
+STRUCTURAL = (*range(P.masks.start, P.masks.stop), P.printed, P.follow_reference)
+
+
+def share_trig(f: ca.Function, known: dict[tuple[int, int], tuple[tuple[int, int], tuple[int, int]]],
+               angle_sum: bool = True) -> ca.Function:
+    """``f`` (an SX Function) re-emitted with its trigonometry shared, same inputs and outputs.
+
+    Walks CasADi's instruction list of ``f`` and rebuilds every operation, except:
+
+    - ``cos``/``sin`` of an input element listed in ``known`` (``(input, element) ->
+      ((input, element) of its cos, (input, element) of its sin)``) read those inputs: the
+      parent's stage broadcast carries the trig of its heading, the parameter row that of phi;
+    - ``cos``/``sin`` of a sum or difference ``a +- b`` whose operands' trig is already at
+      hand (known or computed) use the angle-sum identity (eq 28's ``cos(phi + theta_j)`` =
+      ``cos phi cos theta_j - sin phi sin theta_j``): 6 flops instead of a sin/cos pair;
+    - ``cos`` and ``sin`` of one argument are computed once (a pair, not two evaluations).
+
+    Mathematically the same function; the identity is exact but rounds differently in the last
+    bit, which ``angle_sum=False`` avoids (then trig of sums is evaluated as written).
+    """
+    import casadi as ca
+
+    ins = [ca.SX.sym(f.name_in(i), f.sparsity_in(i)) for i in range(f.n_in())]
+    outs = [ca.SX.zeros(f.sparsity_out(i)) for i in range(f.n_out())]
+    work: list[Any] = [None] * f.sz_w()
+    origin: list[int] = [-1] * f.sz_w()  # instruction that defined each work slot
+    defs: dict[int, tuple[int, list[int], Any]] = {}  # instruction -> (op, operand origins, expression)
+    trig: dict[int, tuple[Any, Any]] = {}  # origin -> (cos, sin)
+    leaf: dict[int, tuple[int, int]] = {}  # origin of an input element -> (input, element)
+
+    def pair(o: int) -> tuple[Any, Any] | None:
+        """(cos, sin) of the value defined by instruction ``o`` if at hand without new trig."""
+        if o in trig:
+            return trig[o]
+        if o in leaf and leaf[o] in known:
+            (ic, kc), (is_, ks) = known[leaf[o]]
+            trig[o] = (ins[ic][kc], ins[is_][ks])
+            return trig[o]
+        op, operands, _ = defs[o]
+        if angle_sum and op in (ca.OP_ADD, ca.OP_SUB) and len(operands) == 2:
+            a, b = pair(operands[0]), pair(operands[1])
+            if a is not None and b is not None:
+                sign = 1 if op == ca.OP_ADD else -1
+                trig[o] = (a[0] * b[0] - sign * a[1] * b[1], a[1] * b[0] + sign * a[0] * b[1])
+                return trig[o]
+        return None
+
+    for k in range(f.n_instructions()):
+        op = f.instruction_id(k)
+        if op == ca.OP_OUTPUT:
+            (w,), (i_out, nz) = f.instruction_input(k), f.instruction_output(k)
+            outs[i_out][nz] = work[w]
+            continue
+        (w,) = f.instruction_output(k)
+        operands: list[int] = []
+        if op == ca.OP_INPUT:
+            i_in, nz = f.instruction_input(k)
+            expr = ins[i_in][nz]
+            leaf[k] = (i_in, nz)
+        elif op == ca.OP_CONST:
+            expr = ca.SX(f.instruction_constant(k))
+        else:
+            args = f.instruction_input(k)
+            operands = [origin[a] for a in args]
+            if op in (ca.OP_COS, ca.OP_SIN):
+                got = pair(operands[0])
+                if got is None:
+                    x = work[args[0]]
+                    got = trig[operands[0]] = (ca.cos(x), ca.sin(x))
+                expr = got[0] if op == ca.OP_COS else got[1]
+            elif len(args) == 1:
+                expr = ca.SX.unary(op, work[args[0]])
+            else:
+                expr = ca.SX.binary(op, work[args[0]], work[args[1]])
+        defs[k] = (op, operands, expr)
+        work[w], origin[w] = expr, k
+    return ca.Function(f.name(), ins, ca.cse(outs), f.name_in(), f.name_out())
+
+
 def _name(kind: tuple[bool, bool]) -> str:
     return f"flatsim_step_{'follower' if kind[0] else 'leader'}_{'parent' if kind[1] else 'leaf'}"
 
 
 def robot_step(loop: ClosedLoop, is_follower: bool, has_children: bool) -> ca.Function:
     """One robot's whole RK4 step as an SX Function (eqs 28-30 references, eq 38 or 68 law, eq 9
-    or eqs 20-24 plant, all through :func:`robot_rates`).
+    or eqs 20-24 plant, all through :func:`robot_rates`), its trig shared (:func:`share_trig`).
 
     Inputs: ``x`` (:data:`STATE`); the stage sources (a leader: the plan rows ``F_d..F_d'''``
-    at ``t, t + h/2, t + h``, 8 each; a follower: its parent's :data:`BC` broadcast at the
-    four stages, ``4 BC.size``); the :data:`NOMINAL` and :data:`EXO` columns at the three
-    stage times; the parameter row (:data:`P`). Outputs: ``x_next``, the stage-1 :data:`AUX`
-    and, if ``has_children``, the broadcast at the four stages.
+    and the snap at ``t, t + h/2, t + h``, :data:`PLAN_WIDTH` each; a follower: its parent's
+    broadcast at the four stages, ``4 BC_WIDTH``: :data:`BC` then cos and sin of the parent's
+    heading and frame heading); the :data:`NOMINAL` and :data:`EXO` columns at the three
+    stage times; the parameter row (:data:`P` then cos phi, sin phi: :data:`PARAM_WIDTH`).
+    Outputs: ``x_next``, the stage-1 :data:`AUX` and, if ``has_children``, its own broadcast
+    at the four stages (``4 BC_WIDTH``). Structural parameters uniform over ``loop``'s robots of
+    this kind (:func:`fixed_parameters`) are compiled in as constants.
     """
-    return _robot_step(loop.plant, loop.laws, loop.epsilon, loop.pid_filter, loop.h, is_follower, has_children)
+    fixed = fixed_parameters(loop)[is_follower]
+    return _robot_step(loop.plant, loop.laws, loop.epsilon, loop.pid_filter, loop.h, fixed, is_follower,
+                       has_children)
+
+
+def fixed_parameters(loop: ClosedLoop) -> tuple[tuple[tuple[int, float], ...], tuple[tuple[int, float], ...]]:
+    """``(leaders', followers')`` structural parameters (:data:`STRUCTURAL`) that every robot of
+    that kind in ``loop`` shares, as ``(column, value)`` pairs (compiled in as constants)."""
+    team = loop.team
+    Pm = team.param_matrix()
+    out = []
+    for is_follower in (False, True):
+        rows = Pm[(team.parent >= 0) == is_follower]
+        out.append(tuple((c, float(rows[0, c])) for c in STRUCTURAL
+                         if len(rows) and bool(np.all(rows[:, c] == rows[0, c]))))
+    return out[0], out[1]
 
 
 @functools.lru_cache(maxsize=32)
 def _robot_step(plant: Plant, laws: frozenset[str], epsilon: float, pid_filter: float, h: float,
-                is_follower: bool, has_children: bool) -> ca.Function:
+                fixed: tuple[tuple[int, float], ...], is_follower: bool, has_children: bool) -> ca.Function:
     """:func:`robot_step`, cached per team layout (it does not depend on the team size)."""
     import casadi as ca
 
@@ -105,10 +212,11 @@ def _robot_step(plant: Plant, laws: frozenset[str], epsilon: float, pid_filter: 
     x = ca.SX.sym("x", len(STATE))
     nom = [ca.SX.sym(f"nominal{i}", len(NOMINAL)) for i in range(3)]
     exo = [ca.SX.sym(f"exo{i}", len(EXO)) for i in range(3)]
-    p = ca.SX.sym("p", P.size)
-    pc: list[CasadiExpr] = [p[i] for i in range(P.size)]
+    p = ca.SX.sym("p", PARAM_WIDTH)
+    constant = dict(fixed)
+    pc: list[CasadiExpr] = [ca.SX(constant[i]) if i in constant else p[i] for i in range(P.size)]
     if is_follower:
-        sources = [ca.SX.sym("parent", 4 * BC.size)]
+        sources = [ca.SX.sym("parent", 4 * BC_WIDTH)]
     else:
         sources = [ca.SX.sym(f"plan{i}", PLAN_WIDTH) for i in range(3)]
     broadcasts: list[CasadiExpr] = []
@@ -120,7 +228,7 @@ def _robot_step(plant: Plant, laws: frozenset[str], epsilon: float, pid_filter: 
         assert STAGE_HALF[s] == half
         frame: list[CasadiExpr] | None
         if is_follower:
-            pbc: list[CasadiExpr] = [sources[0][s * BC.size + k] for k in range(BC.size)]
+            pbc: list[CasadiExpr] = [sources[0][s * BC_WIDTH + k] for k in range(BC.size)]
             ref, frame, lead_speed = follower_inputs(B, pbc, pc)
         else:
             plan = sources[half]
@@ -130,14 +238,28 @@ def _robot_step(plant: Plant, laws: frozenset[str], epsilon: float, pid_filter: 
                                      [nom[half][i] for i in range(len(NOMINAL))],
                                      [exo[half][i] for i in range(len(EXO))], pc, ca.SX(epsilon),
                                      ca.SX(pid_filter), laws, plant)
-        broadcasts.append(ca.vertcat(*bc))
+        heading, frame_heading = bc[BC.heading.start], bc[BC.ref_heading.start]
+        trig = [ca.cos(heading), ca.sin(heading), ca.cos(frame_heading), ca.sin(frame_heading)]
+        broadcasts.append(ca.vertcat(*bc, *trig))
         return ca.vertcat(*rates), ca.vertcat(*aux)
 
     # THE RK4, over SX: its arithmetic is the same on a CasADi vector (its stubs say ndarray)
     x_next, (_, aux) = rk4_stages(rate, x, h, 0, 1, 2)  # type: ignore[arg-type]
     outs = [x_next, aux] + ([ca.vertcat(*broadcasts)] if has_children else [])
     ins = [x, *sources, *nom, *exo, p]
-    return ca.Function(_name((is_follower, has_children)), ins, ca.cse(outs))
+    p_in = len(ins) - 1
+    phi = P.l_phi.start + 1
+    known = {(p_in, phi): ((p_in, P.size), (p_in, P.size + 1))}
+    if is_follower:
+        for s in range(4):
+            for col, trig_col in ((BC.heading.start, BC.size), (BC.ref_heading.start, BC.size + 2)):
+                base = s * BC_WIDTH
+                known[(1, base + col)] = ((1, base + trig_col), (1, base + trig_col + 1))
+    # the angle-sum identity rounds in the last bit differently from cos(phi + theta_j); the PID
+    # loops (eq 68 as printed is unstable) amplify that beyond the 1e-9 agreement with NumPy, so
+    # teams with a PID law evaluate the sum's trig as written
+    return share_trig(ca.Function(_name((is_follower, has_children)), ins, outs), known,
+                      angle_sum="pid" not in laws)
 
 
 def operation_count(f: ca.Function) -> dict[str, int]:
@@ -261,7 +383,7 @@ def kernel_source(functions: dict[tuple[bool, bool], ca.Function]) -> str:
         source = Path(tmp, "flatsim_kernel.c").read_text()
     fs = list(functions.values())
     cases = "\n".join(f"    case {KINDS.index(kind)}: return {f.name()};" for kind, f in functions.items())
-    driver = DRIVER.format(nx=len(STATE), naux=len(AUX), nbc4=4 * BC.size, np=P.size, nnom=len(NOMINAL),
+    driver = DRIVER.format(nx=len(STATE), naux=len(AUX), nbc4=4 * BC_WIDTH, np=PARAM_WIDTH, nnom=len(NOMINAL),
                            plan_width=PLAN_WIDTH,
                            nexo=len(EXO), sz_arg=max(f.sz_arg() for f in fs), sz_res=max(f.sz_res() for f in fs),
                            sz_iw=max(f.sz_iw() for f in fs), sz_w=max(f.sz_w() for f in fs), cases=cases)
@@ -289,8 +411,8 @@ class Kernel:
 
     def step_functions(self) -> dict[tuple[bool, bool], ca.Function]:
         """``{(is_follower, has_children): robot step Function}`` of the groups it runs."""
-        *settings, kinds = self.layout
-        return {kind: _robot_step(*settings, *kind) for kind in kinds}
+        *settings, fixed, kinds = self.layout
+        return {kind: _robot_step(*settings, fixed[kind[0]], *kind) for kind in kinds}
 
 
 @functools.lru_cache(maxsize=16)
@@ -338,22 +460,24 @@ def kernel_for(loop: ClosedLoop) -> Kernel | None:
     if cc is None:
         return None
     kinds = tuple(sorted({(g.level > 0, g.has_children) for g in loop.team.groups}, key=KINDS.index))
-    layout = (loop.plant, loop.laws, loop.epsilon, loop.pid_filter, loop.h, kinds)
+    fixed = fixed_parameters(loop)
+    layout = (loop.plant, loop.laws, loop.epsilon, loop.pid_filter, loop.h, fixed, kinds)
     return _kernel(layout, cc, str(compiled.cache_dir()))
 
 
 @functools.lru_cache(maxsize=16)
 def _kernel(layout: tuple[Any, ...], cc: str, cache: str) -> Kernel | None:
     """:func:`kernel_for` of one layout, compiler and cache directory."""
-    *settings, kinds = layout
+    *settings, fixed, kinds = layout
     plant, laws, *rest = settings  # a frozenset's repr depends on the process's string hashing: sort it
-    key = hashlib.sha256(repr((code_fingerprint(), plant, sorted(laws), rest, kinds, FLAGS, OPENMP, cc)).encode())
+    key = hashlib.sha256(repr((code_fingerprint(), plant, sorted(laws), rest, fixed, kinds, FLAGS, OPENMP,
+                               cc)).encode())
     index = Path(cache) / f"flatsim_kernel_{key.hexdigest()[:16]}.index"
     path = Path(cache) / index.read_text().strip() if index.exists() else None
     if path is not None and compiled.verify_library(path) is not None:
         path = None  # the index may only shortcut to a library that passes the cache's verification
     if path is None:
-        source = kernel_source({kind: _robot_step(*settings, *kind) for kind in kinds})
+        source = kernel_source({kind: _robot_step(*settings, fixed[kind[0]], *kind) for kind in kinds})
         path = _build(source, "flatsim_kernel", FLAGS + OPENMP) or _build(source, "flatsim_kernel", FLAGS)
         if path is None:
             return None
@@ -375,10 +499,17 @@ def _check(name: str, a: np.ndarray, shape: tuple[int, ...], dtype: type) -> Non
                          f"got {a.dtype.name} {a.shape}")
 
 
+def with_trig(bc: FloatArray) -> FloatArray:
+    """``bc`` (``(..., BC.size)`` broadcasts) with the kernel's trig columns appended
+    (``(..., BC_WIDTH)``: cos and sin of the heading, then of the frame heading)."""
+    theta, frame = bc[..., BC.heading.start], bc[..., BC.ref_heading.start]
+    return np.concatenate([bc, np.stack([np.cos(theta), np.sin(theta), np.cos(frame), np.sin(frame)], -1)], -1)
+
+
 def chunk_steps(loop: ClosedLoop, n_par: int, n_exo: int) -> int:
     """Steps per kernel call: buffers of about :data:`CHUNK_BYTES`, a multiple of the noise
     block (random draws are made once per block), at most :data:`MAX_CHUNK`."""
-    per_step = 8 * (n_par * 4 * BC.size + 3 * n_exo * len(EXO))
+    per_step = 8 * (n_par * 4 * BC_WIDTH + 3 * n_exo * len(EXO))
     blocks = max(1, min(MAX_CHUNK // NOISE_BLOCK, CHUNK_BYTES // max(1, per_step * NOISE_BLOCK)))
     return min(blocks * NOISE_BLOCK, max(1, loop.n_steps))
 
@@ -418,7 +549,9 @@ def integrate_kernel(kernel: Kernel, loop: ClosedLoop, X0: FloatArray, plan_jets
     bc_slot = np.where(has_children, np.cumsum(has_children) - 1, -1).astype(np.int64)
     n_par = int(has_children.sum())
     parent = np.ascontiguousarray(team.parent, dtype=np.int64)
-    params = np.ascontiguousarray(team.param_matrix())
+    Pm = team.param_matrix()
+    phi = Pm[:, P.l_phi.start + 1]
+    params = np.ascontiguousarray(np.column_stack([Pm, np.cos(phi), np.sin(phi)]))
     exo = Exogenous(loop.perturbations, loop.h, n)
     m_chunk = chunk_steps(loop, n_par, exo.n)
     X = np.array(X0, dtype=np.float64, order="C")
@@ -432,7 +565,7 @@ def integrate_kernel(kernel: Kernel, loop: ClosedLoop, X0: FloatArray, plan_jets
         pos = np.minimum(np.searchsorted(rec_steps, ks), len(rec_steps) - 1)
         rec_slot = np.where(rec_steps[pos] == ks, pos, -1).astype(np.int64)
         e0, eh, e1 = (np.ascontiguousarray(a) for a in exo.stages(k0, m))
-        bcbuf = np.empty((m, max(1, n_par), 4 * BC.size))
+        bcbuf = np.empty((m, max(1, n_par), 4 * BC_WIDTH))
         for g in team.groups:
             kind = KINDS.index((g.level > 0, g.has_children))
             n_g = g.robots.stop - g.robots.start
@@ -448,4 +581,5 @@ def integrate_kernel(kernel: Kernel, loop: ClosedLoop, X0: FloatArray, plan_jets
                 # followers of leaders receive the delayed broadcast, not the live one
                 half = np.minimum(2 * ks[:, None] + np.array(STAGE_HALF)[None, :], n_half - 1)  # (m, 4)
                 rows = delayed[half][:, :, lead_parents]  # (m, 4, n_lp, BC)
-                bcbuf[:, bc_slot[lead_parents]] = rows.transpose(0, 2, 1, 3).reshape(m, len(lead_parents), -1)
+                bcbuf[:, bc_slot[lead_parents]] = with_trig(rows).transpose(0, 2, 1, 3).reshape(
+                    m, len(lead_parents), -1)
