@@ -62,6 +62,24 @@ _WARNED: set[str] = set()
 _VM = "running in CasADi's virtual machine (same results, slower)"
 
 
+#: environment variable that sets the thread count of the compiled kernels (default ``os.cpu_count()``)
+THREADS_ENV = "FLATSIM_THREADS"
+
+
+def threads() -> int:
+    """Threads the compiled kernels use (the fused RK4 kernel, the closest-approach search):
+    ``$FLATSIM_THREADS`` or ``os.cpu_count()``.
+
+    Raises ``ValueError`` naming the variable if it is set to anything but a positive integer.
+    """
+    text = os.environ.get(THREADS_ENV, "").strip()
+    if not text:
+        return os.cpu_count() or 1
+    if not text.isdigit() or int(text) < 1:
+        raise ValueError(f"{THREADS_ENV}: expected a positive integer, got {text!r}")
+    return int(text)
+
+
 class CompileError(RuntimeError):
     """The C backend cannot be used: no usable compiler, cache or library (one-line message)."""
 

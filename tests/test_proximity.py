@@ -38,6 +38,11 @@ def assert_identical(got: tuple, want: tuple) -> None:
     assert np.array_equal(got[3], want[3])
 
 
+#: both searches: the compiled grid (C, every instant in parallel) and the NumPy one
+METHODS = ["c", "numpy"] if proximity._compiled() is not None else ["numpy"]
+methods = pytest.mark.parametrize("method", METHODS)
+
+
 # coordinates on a coarse lattice (ties, coincident robots), scaled and offset (cancellation far from 0)
 lattice = st.integers(0, 3)
 teams = st.tuples(st.integers(2, 9), st.integers(1, 4)).flatmap(
@@ -51,7 +56,9 @@ def test_identical_to_brute_force_on_lattices_with_ties_and_coincident_robots(te
     points, (n, n_t), scale, offset = team
     xy = np.array(points, dtype=float).reshape(n_t, n, 2) * scale + offset
     time = np.linspace(0.0, 1.0, n_t)
-    assert_identical(closest_approach(time, xy), brute_force(time, xy))
+    want = brute_force(time, xy)
+    for method in METHODS:
+        assert_identical(closest_approach(time, xy, method=method), want)
 
 
 @settings(max_examples=200, deadline=None, derandomize=True)
@@ -60,56 +67,79 @@ def test_identical_to_brute_force_on_random_teams(n: int, n_t: int, seed: int) -
     rng = np.random.default_rng(seed)
     xy = rng.normal(0.0, 1.0, (n_t, n, 2)) * rng.choice([1e-6, 1.0, 1e3]) + rng.normal(0, 10, 2)
     time = np.arange(n_t) * 0.05
-    assert_identical(closest_approach(time, xy), brute_force(time, xy))
+    want = brute_force(time, xy)
+    for method in METHODS:
+        assert_identical(closest_approach(time, xy, method=method), want)
 
 
-def test_clustered_team_takes_the_second_pass_and_stays_exact() -> None:
+@methods
+def test_clustered_team_takes_the_second_pass_and_stays_exact(method: str) -> None:
     """Two tight squads far apart: the mean spacing is a poor cell, the sorted-neighbour bound is exact."""
     rng = np.random.default_rng(7)
     squads = np.concatenate([rng.uniform(0, 1, (30, 2)), rng.uniform(0, 1, (30, 2)) + 1e3])
     xy = np.stack([squads, squads * [1.0, 1.001]])
-    assert_identical(closest_approach(np.array([0.0, 1.0]), xy), brute_force(np.array([0.0, 1.0]), xy))
+    assert_identical(closest_approach(np.array([0.0, 1.0]), xy, method=method), brute_force(np.array([0.0, 1.0]), xy))
+
+
+@methods
+def test_sparse_team_with_no_adjacent_cells_is_exact(method: str) -> None:
+    """The four corners of a 1000 m square: at the first cell size (extent / sqrt(N) = 500 m) the robots
+    sit in cells (0, 0), (2, 0), (0, 2), (2, 2), none adjacent, so the search coarsens until pairs appear;
+    four ties at 1000 m, the smallest pair (0, 1) reported, at the first instant."""
+    square = np.array([[0.0, 0.0], [1000.0, 0.0], [0.0, 1000.0], [1000.0, 1000.0]])
+    xy = np.stack([square, square])
+    d, when, pair, minima = closest_approach(np.array([0.0, 1.0]), xy, method=method)
+    assert (d, when, pair) == (1000.0, 0.0, (0, 1))
+    assert minima.tolist() == [1000.0, 1000.0]
 
 
 def test_small_blocks_give_the_same_result(monkeypatch: pytest.MonkeyPatch) -> None:
     rng = np.random.default_rng(3)
     xy = rng.uniform(0, 5, (9, 12, 2))
     time = np.arange(9.0)
-    whole = closest_approach(time, xy)
+    whole = closest_approach(time, xy, method="numpy")
     monkeypatch.setattr(proximity, "CHUNK_POINTS", 25)  # two instants per block
-    assert_identical(closest_approach(time, xy), whole)
+    assert_identical(closest_approach(time, xy, method="numpy"), whole)
     assert_identical(whole, brute_force(time, xy))
 
 
-def test_hand_computed_square_and_a_meeting() -> None:
+@methods
+def test_hand_computed_square_and_a_meeting(method: str) -> None:
     """A unit square at t = 0 (four ties at 1, pair (0, 1)); robots 2 and 3 meet at t = 1."""
     square = np.array([[0.0, 0.0], [1.0, 0.0], [1.0, 1.0], [0.0, 1.0]])
     moved = square.copy()
     moved[3] = [1.0, 0.6]  # 0.4 from robot 2
     meet = square.copy()
     meet[3] = [1.0, 1.0]
-    d, when, pair, minima = closest_approach(np.array([0.0, 0.5, 1.0]), np.stack([square, moved, meet]))
+    d, when, pair, minima = closest_approach(np.array([0.0, 0.5, 1.0]), np.stack([square, moved, meet]), method=method)
     assert (d, when, pair) == (0.0, 1.0, (2, 3))
     assert minima.tolist() == [1.0, math.sqrt(0.4**2), 0.0]
 
 
-def test_every_instant_is_searched_in_large_teams() -> None:
+@methods
+def test_every_instant_is_searched_in_large_teams(method: str) -> None:
     """A 400-robot lattice (spacing 2) where robots 0 and 399 touch at a single one of 301 instants."""
     grid = np.stack(np.meshgrid(np.arange(20.0), np.arange(20.0)), -1).reshape(-1, 2) * 2.0
     xy = np.repeat(grid[None], 301, axis=0)
     xy[137, 399] = xy[137, 0] + [0.0, 0.25]
-    d, when, pair, minima = closest_approach(np.arange(301) * 0.1, xy)
+    d, when, pair, minima = closest_approach(np.arange(301) * 0.1, xy, method=method)
     assert (d, pair) == (0.25, (0, 399))
     assert when == pytest.approx(13.7, abs=1e-12)
     assert np.count_nonzero(minima == 2.0) == 300
 
 
-def test_degenerate_teams() -> None:
+@methods
+def test_degenerate_teams(method: str) -> None:
     time = np.array([0.0, 1.0])
-    one = closest_approach(time, np.zeros((2, 1, 2)))
+    one = closest_approach(time, np.zeros((2, 1, 2)), method=method)
     assert one[:3] == (math.inf, 0.0, (0, 0)) and np.all(np.isinf(one[3]))
-    together = closest_approach(time, np.ones((2, 5, 2)))
+    together = closest_approach(time, np.ones((2, 5, 2)), method=method)
     assert together[:3] == (0.0, 0.0, (0, 1)) and together[3].tolist() == [0.0, 0.0]
     xy = np.array([[[0.0, 0.0], [np.nan, 1.0]], [[0.0, 0.0], [3.0, 4.0]]])
-    d, when, pair, minima = closest_approach(time, xy)  # a diverged instant is NaN, not the minimum
+    d, when, pair, minima = closest_approach(time, xy, method=method)  # a diverged instant is NaN, not the minimum
     assert (d, when, pair) == (5.0, 1.0, (0, 1)) and math.isnan(minima[0])
+
+
+def test_unknown_method_is_refused() -> None:
+    with pytest.raises(ValueError, match="method"):
+        closest_approach(np.array([0.0]), np.zeros((1, 2, 2)), method="kdtree")

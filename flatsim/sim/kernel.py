@@ -34,6 +34,7 @@ import numpy as np
 
 from flatsim import compiled
 from flatsim.backend import CasadiBackend, CasadiExpr
+from flatsim.compiled import THREADS_ENV, threads  # noqa: F401 (re-exported: the kernel's thread count)
 from flatsim.integrate import rk4_stages
 from flatsim.sim.closed_loop import ClosedLoop, follower_inputs, robot_rates
 from flatsim.sim.exogenous import NOISE_BLOCK, Exogenous
@@ -45,8 +46,6 @@ if TYPE_CHECKING:
 
     from flatsim.model import FloatArray
 
-#: environment variable that sets the kernel's thread count (default ``os.cpu_count()``)
-THREADS_ENV = "FLATSIM_THREADS"
 #: compiler flags; ``-fopenmp`` is dropped (one thread) when the compiler lacks OpenMP
 FLAGS = ("-O3", "-fPIC", "-shared", "-fno-math-errno")
 OPENMP = ("-fopenmp",)
@@ -63,19 +62,6 @@ MIN_ROBOTS_PER_THREAD = 16
 STAGE_HALF = (0, 1, 1, 2)
 #: the four per-robot step kinds, ``(is_follower, has_children)``
 KINDS = ((False, True), (False, False), (True, True), (True, False))
-
-
-def threads() -> int:
-    """Threads the kernel uses: ``$FLATSIM_THREADS`` or ``os.cpu_count()``.
-
-    Raises ``ValueError`` naming the variable if it is set to anything but a positive integer.
-    """
-    text = os.environ.get(THREADS_ENV, "").strip()
-    if not text:
-        return os.cpu_count() or 1
-    if not text.isdigit() or int(text) < 1:
-        raise ValueError(f"{THREADS_ENV}: expected a positive integer, got {text!r}")
-    return int(text)
 
 
 #: extra columns a parent sends per RK4 stage beside its :data:`BC` broadcast: cos and sin of
