@@ -89,32 +89,78 @@ def formation_errors(leader_pose: FloatArray, follower_xy: FloatArray, l_phi: Se
     return l_phi[0] - measured[:, 0], wrap_angle(l_phi[1] - measured[:, 1])
 
 
+def row_summaries(time: FloatArray, errors: FloatArray, settle: bool = True, floor: float = 0.0
+                  ) -> list[dict[str, float | None]]:
+    """:func:`summary` of every row of ``errors`` ``(k, n_t)`` at once (one robot per row).
+
+    The same numbers as ``[summary(time, e, settle, floor) for e in errors]``: the reductions
+    run along each contiguous row, as NumPy reduces a 1-D array, in ``O(k n_t)`` array
+    operations instead of ``k`` Python calls.
+    """
+    e = np.ascontiguousarray(errors, dtype=np.float64)
+    cols: dict[str, list[float | None]] = {
+        "min": e.min(axis=1).tolist(), "max": e.max(axis=1).tolist(),
+        "rms": np.sqrt(np.mean(e**2, axis=1)).tolist(), "final": e[:, -1].tolist()}
+    if settle:
+        band = np.maximum(SETTLING_FRACTION * np.abs(e[:, 0]), floor)
+        outside = np.abs(e) > band[:, None]
+        n_t = e.shape[1]
+        last = n_t - 1 - np.argmax(outside[:, ::-1], axis=1)
+        ever: list[bool] = np.asarray(outside.any(axis=1)).tolist()
+        t_after = np.asarray(time, dtype=np.float64)[np.minimum(last + 1, n_t - 1)]
+        cols["initial"] = e[:, 0].tolist()
+        cols["settling_time"] = [0.0 if not ev else (None if lt == n_t - 1 else ta)
+                                 for ev, lt, ta in zip(ever, last.tolist(), t_after.tolist(), strict=True)]
+        cols["settling_band"] = band.tolist()
+    keys = list(cols)
+    return [dict(zip(keys, vals, strict=True)) for vals in zip(*cols.values(), strict=True)]
+
+
 def team_metrics(result: Result) -> dict[str, Any]:
     """Metrics of every controller and robot, in the layout of ``results/metrics.json``.
 
     Nested JSON-ready dicts (controllers, robots, error summaries), hence ``Any`` values.
+    Every error is computed for all robots at once (:func:`row_summaries`), the closest
+    approach by :func:`flatsim.proximity.closest_approach`: ``O(N log N)`` or better per
+    instant, no per-robot Python loop beyond assembling the dicts.
     """
     sc = result.scenario
     parents = {f.name: f.parent for f in sc.followers}
     geometry = {f.name: (f.l, f.phi) for f in sc.followers}
-    out: dict[str, Any] = {"scenario": sc.name, "controllers": {}}
+    out: dict[str, Any] = {"scenario": sc.name, "controllers": {}, "team": {}}
     t = result.time
     for variant in sc.controllers:
         states, refs = result.states[variant], result.references[variant]
+        names = list(states)
+        index = {r: i for i, r in enumerate(names)}
+        pose = np.stack([states[r][:, :3] for r in names])  # (n_robots, n_t, 3)
+        ref = np.stack([refs[r] for r in names])
+        pos_err = np.linalg.norm(pose[..., :2] - ref, axis=-1)  # (n_robots, n_t), rows contiguous
+        position = row_summaries(t, pos_err, settle=False)
+        followers = [r for r in names if r != "leader"]
+        distance: dict[str, dict[str, float | None]] = {}
+        bearing: dict[str, dict[str, float | None]] = {}
+        if followers:
+            fi = np.array([index[r] for r in followers])
+            pi = np.array([index[parents[r]] for r in followers])
+            n_f, n_t = len(followers), len(t)
+            lp = np.array([geometry[r] for r in followers], dtype=float)
+            measured = model.formation_measure(pose[pi].reshape(-1, 3), pose[fi, :, :2].reshape(-1, 2))
+            dist = lp[:, :1] - measured[:, 0].reshape(n_f, n_t)
+            bear = wrap_angle(lp[:, 1:] - measured[:, 1].reshape(n_f, n_t))
+            distance = dict(zip(followers, row_summaries(t, dist, floor=SETTLING_FLOOR["distance"]), strict=True))
+            bearing = dict(zip(followers, row_summaries(t, bear, floor=SETTLING_FLOOR["bearing"]), strict=True))
         robots: dict[str, dict[str, dict[str, float | None] | dict[str, float]]] = {}
-        for robot, st in states.items():
-            pos_err = np.linalg.norm(st[:, :2] - refs[robot], axis=-1)
-            entry: dict[str, dict[str, float | None] | dict[str, float]] = {
-                "position_error": summary(t, pos_err, settle=False)}
+        for robot, pos in zip(names, position, strict=True):
+            entry: dict[str, dict[str, float | None] | dict[str, float]] = {"position_error": pos}
             if robot != "leader":
-                dist, bear = formation_errors(states[parents[robot]][:, :3], st[:, :2], geometry[robot])
-                entry["distance_error"] = summary(t, dist, floor=SETTLING_FLOOR["distance"])
-                entry["bearing_error"] = summary(t, bear, floor=SETTLING_FLOOR["bearing"])
+                entry["distance_error"] = distance[robot]
+                entry["bearing_error"] = bearing[robot]
             if result.torques:
                 entry["torque"] = torque_summary(t, result.torques[variant][robot], sc.perturbations.torque_limit)
             robots[robot] = entry
         out["controllers"][variant] = robots
-    out["team"] = {variant: team_summary(result, variant) for variant in sc.controllers}
+        out["team"][variant] = _team_summary(sc, t, names, pose, pos_err)
     return out
 
 
@@ -132,20 +178,24 @@ def safety_warnings(metrics: dict[str, Any]) -> list[str]:
     return lines
 
 
-#: at most this many instants are searched for the closest pair in large teams
 def team_summary(result: Result, variant: str) -> dict[str, Any]:
     """Whole-team figures for one controller: formation error, closest approach, safety."""
-    sc = result.scenario
-    t = result.time
     states, refs = result.states[variant], result.references[variant]
     names = list(states)
-    followers = [r for r in names if r != "leader"]
+    pose = np.stack([states[r][:, :3] for r in names])
+    pos_err = np.linalg.norm(pose[..., :2] - np.stack([refs[r] for r in names]), axis=-1)
+    return _team_summary(result.scenario, result.time, names, pose, pos_err)
+
+
+def _team_summary(sc: Any, t: FloatArray, names: list[str], pose: FloatArray, pos_err: FloatArray) -> dict[str, Any]:
+    """:func:`team_summary` from the stacked poses ``(n_robots, n_t, 3)`` and position errors."""
     out: dict[str, Any] = {"safety_radius": sc.safety_radius}
+    followers = [i for i, r in enumerate(names) if r != "leader"]
     if followers:
-        err = np.stack([np.linalg.norm(states[r][:, :2] - refs[r], axis=-1) for r in followers])
+        err = pos_err[followers]
         out["formation_error_max"] = float(err.max())
         out["formation_error_rms"] = float(np.sqrt(np.mean(err**2)))
-    xy = np.stack([states[r][:, :2] for r in names], axis=1)
+    xy = np.ascontiguousarray(pose[..., :2].transpose(1, 0, 2))  # (n_t, n_robots, 2)
     dist, when, (i, j), minima = closest_approach(t, xy)
     out["min_distance"] = dist if np.isfinite(dist) else None
     out["min_distance_time"] = when

@@ -240,7 +240,7 @@ def _compiled() -> Callable[..., int] | None:
         ll, vp = ctypes.c_longlong, ctypes.c_void_p
         fn.argtypes = [ll, ll, vp, vp, vp, ctypes.c_int]
         fn.restype = ctypes.c_int
-        return fn  # type: ignore[no-any-return]
+        return fn
     return None
 
 
