@@ -154,10 +154,10 @@ def test_team_metrics_rows_equal_the_per_robot_summary() -> None:
     rng = np.random.default_rng(5)
     t = np.linspace(0.0, 2.0, 201)
     rows = np.vstack([np.exp(-3 * t) * rng.normal(1, 0.2, (20, 1)) + rng.normal(0, 1e-4, (20, 201)),
-                      np.full((1, 201), 0.5), t[None] - 1.0])
+                      np.zeros((1, 201)), t[None] - 1.0])
     for settle, floor in ((True, 1e-3), (False, 0.0), (True, 0.0)):
         got = metrics.row_summaries(t, rows, settle=settle, floor=floor)
         assert got == [metrics.summary(t, r, settle=settle, floor=floor) for r in rows]
     last = metrics.row_summaries(t, rows[-2:], floor=1e-3)
-    assert last[0]["settling_time"] == 0.0  # constant: never outside 2 % of itself
+    assert last[0]["settling_time"] == 0.0  # zero: never outside the 1 mm floor
     assert last[1]["settling_time"] is None  # t - 1 ends at 1.0, outside 2 % of |-1|
