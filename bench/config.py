@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -29,6 +30,8 @@ class Config:
     #: the per-robot CasADi loop costs ~0.1 ms a call: one sample at batches above this
     loop_single_above: int = 10_000
     sim_followers: tuple[int, ...] = (3, 10, 100, 1000)
+    #: the NumPy backend (the reference, stepping in Python) is run up to this many followers
+    numpy_max_followers: int = 10
     sim_duration: float = DURATION
     #: a case whose first run is shorter than this is repeated, ``sim_repeats`` runs in all
     sim_repeats: int = 3
@@ -39,8 +42,8 @@ class Config:
     #: a simulation case whose linear-in-N estimate from the last size measured exceeds this
     #: (or the time left) is not run and is reported as skipped, never extrapolated
     sim_case_budget_s: float = 240.0
-    #: wall-clock budget of the whole run (make bench must finish in 15 minutes)
-    total_budget_s: float = 810.0
+    #: wall-clock budget of the whole run (make bench must finish in about 10 minutes)
+    total_budget_s: float = 600.0
     #: time kept back for the remaining cases and writing the outputs
     reserve_s: float = 20.0
     #: throughput rows (section 3b): followers (robots = followers + 1), the simulated seconds of
@@ -49,14 +52,29 @@ class Config:
     throughput_duration: float = 3.0
     throughput_mapaccum_max: int = 999
     throughput_single_thread_max: int = 9_999
+    #: the hand-written NumPy fused RK4 step (a baseline) is run up to this many followers
+    throughput_numpy_max: int = 999
+    #: integration-alone rows to run (``--rows``), of :data:`bench.throughput.ROWS`
+    throughput_rows: tuple[str, ...] = ("kernel", "kernel_1_thread", "mapaccum_c", "numpy_fused")
     #: whole runs of the kernel backend in a child process (followers, simulated seconds)
-    full_runs: tuple[tuple[int, float], ...] = ((999, DURATION), (9_999, DURATION), (99_999, 5.0))
+    full_runs: tuple[tuple[int, float], ...] = ((2, DURATION), (99, DURATION), (999, DURATION), (9_999, DURATION),
+                                                (99_999, 5.0))
     tooling: bool = True
     tooling_commands: dict[str, list[str]] = field(default_factory=dict)
 
     def throughput_record_dt(self, n_followers: int) -> float:
         """Recording step of a throughput case: 10 ms, 100 ms beyond 50 000 robots (memory)."""
         return 0.01 if n_followers < 50_000 else 0.1
+
+    def with_sizes(self, robots: tuple[int, ...]) -> Config:
+        """This configuration restricted to teams of ``robots`` robots (leader + followers) in the
+        simulation and throughput rows (``python -m bench --sizes``)."""
+        keep = set(robots)
+        return dataclasses.replace(
+            self, sim_followers=tuple(n for n in self.sim_followers if n + 1 in keep),
+            ivp_followers=tuple(n for n in self.ivp_followers if n + 1 in keep),
+            throughput_followers=tuple(n for n in self.throughput_followers if n + 1 in keep),
+            full_runs=tuple(r for r in self.full_runs if r[0] + 1 in keep))
 
     @classmethod
     def quick(cls) -> Config:
@@ -65,4 +83,4 @@ class Config:
                    model_batches=(1, 50), model_budget_s=0.01, loop_single_above=10, sim_followers=(2,),
                    sim_duration=0.5, sim_repeats=2, ivp_followers=(2,), ivp_rtol=1e-4, ivp_atol=1e-7, tooling=False,
                    throughput_followers=(2, 29), throughput_duration=0.2, throughput_mapaccum_max=2,
-                   throughput_single_thread_max=29, full_runs=((2, 0.2), (29, 0.2)))
+                   throughput_single_thread_max=29, throughput_numpy_max=29, full_runs=((2, 0.2), (29, 0.2)))

@@ -139,6 +139,10 @@ def render_markdown(res: dict[str, Any]) -> str:
         "each section, from other work on the machine: "
         + ", ".join(f"{k} {v[0]:.2f}" for k, v in res.get("load_average_at_start", {}).items() if v) + ".",
         "",
+        f"Load averages (1, 5, 15 min) before the run: {res.get('load_average_before')}; after it: "
+        f"{res.get('load_average_after')}. A run made under load (other processes on the cores) is not the "
+        "machine's speed.",
+        "",
         "## Ratios",
         "",
         "| comparison | ratio | meaning |",
@@ -276,7 +280,9 @@ def _md_throughput(t: dict[str, Any]) -> list[str]:
     out += ["", "Integration alone (no planning, no metrics; the same formation as above, grid behind the leader, "
             "1 ms steps). `kernel`: the fused per-robot RK4 kernel (`flatsim.sim.kernel`, the compiled path of "
             "`backend=\"casadi\"`); `kernel_1_thread`: the same on one thread; `mapaccum_c`: the `mapaccum` "
-            "C path it replaced (`flatsim.sim.integrators.integrate_mapaccum`). Each case runs once untimed "
+            "C path it replaced (`flatsim.sim.integrators.integrate_mapaccum`); `numpy_backend`: flatsim's NumPy "
+            "backend (the same laws over the whole team's arrays, one stage at a time; numba and JAX are not "
+            "installed, so no rows for them). Each case runs once untimed "
             "(compilation, thread start-up) when that run is shorter than 20 s, then timed. Fraction of bound: "
             "wall robot-steps/s over the bound for the threads used.", "",
             "| robots | backend | threads | simulated s | wall | CPU | robot-steps/s (wall) | per CPU-s | "
@@ -296,14 +302,32 @@ def _md_throughput(t: dict[str, Any]) -> list[str]:
             f"{k} robots: {g['time_ratio']:.2f}x the time for {g['robots_ratio']:.1f}x the robots"
             for k, g in growth.items()) + "."]
     out += ["", "Whole `simulate.run` (kernel backend, metrics included) in a child process, with its peak resident "
-            "memory (`ru_maxrss`).", "", "| robots | simulated s | record step | wall | CPU | robot-steps/s | "
-            "peak memory |", "|---|---|---|---|---|---|---|"]
+            "memory (`ru_maxrss`).", "", "| robots | simulated s | record step | threads | wall | CPU | "
+            "robot-steps/s | peak memory |", "|---|---|---|---|---|---|---|---|"]
     for c in t.get("full_runs", []):
         if "error" in c:
-            out.append(f"| {c['followers'] + 1:,} | {c['duration_s']:g} | - | - | - | - | {c['error']} |")
+            out.append(f"| {c['followers'] + 1:,} | {c['duration_s']:g} | - | - | - | - | - | {c['error']} |")
             continue
-        out.append(f"| {c['robots']:,} | {c['duration_s']:g} | {c['record_dt_s'] * 1e3:g} ms | {c['wall_s']:.2f} s | "
-                   f"{c['cpu_s']:.2f} s | {c['robot_steps_per_s'] / 1e6:.2f} M | {c['peak_rss_gib']:.2f} GiB |")
+        out.append(f"| {c['robots']:,} | {c['duration_s']:g} | {c['record_dt_s'] * 1e3:g} ms | "
+                   f"{c.get('threads', '-')} | {c['wall_s']:.2f} s | {c['cpu_s']:.2f} s | "
+                   f"{c['robot_steps_per_s'] / 1e6:.2f} M | {c['peak_rss_gib']:.2f} GiB |")
+    growth = t.get("full_run_cost_growth", {})
+    if growth:
+        out += ["", "Full-run cost growth: " + ", ".join(
+            f"{k} robots: {g['time_ratio']:.2f}x the wall time per simulated second for {g['robots_ratio']:.1f}x the "
+            "robots" for k, g in growth.items()) + " (goal: at most 11x for 10x)."]
+    goals = t.get("goals", {})
+    if goals:
+        g1 = goals["full_run_1000_robot_steps_per_s"]
+        g2 = goals["kernel_1000_fraction_of_scalar_bound"]
+        m1 = "not measured" if g1["measured"] is None else \
+            f"{g1['measured'] / 1e6:.2f} M on {g1['threads']} threads ({g1['fraction']:.0%} of the goal)"
+        m2 = "not measured" if g2["measured"] is None else f"{g2['measured']:.0%} on {g2['threads']} threads"
+        out += ["", f"Goal: {g1['goal'] / 1e6:.0f} M robot-steps/s for the full N = 1000 run on 2 cores: "
+                f"measured {m1}.",
+                f"Goal: {g2['goal']:.0%} of the measured scalar bound for the kernel at N = 1000: measured {m2}.",
+                f"Load averages before this part {la0}, after it {la1}: numbers measured under load are not "
+                "the machine's."]
     return [*out, ""]
 
 

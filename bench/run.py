@@ -30,7 +30,8 @@ def run_all(cfg: Config, sections: tuple[str, ...] = SECTIONS) -> dict[str, Any]
     t0 = time.perf_counter()
     deadline = Deadline(cfg.total_budget_s)
     res: dict[str, Any] = {"generated": datetime.now(UTC).strftime("%Y-%m-%dT%H:%M:%SZ"), "machine": machine_info(),
-                           "config": jsonable(asdict(cfg)), "section_wall_s": {}}
+                           "config": jsonable(asdict(cfg)), "section_wall_s": {},
+                           "load_average_before": load_average()}
     for name in sorted(sections, key=SECTIONS.index):
         res.setdefault("load_average_at_start", {})[name] = load_average()
         s0 = time.perf_counter()
@@ -48,4 +49,5 @@ def run_all(cfg: Config, sections: tuple[str, ...] = SECTIONS) -> dict[str, Any]
         res["section_wall_s"][name] = time.perf_counter() - s0
         print(f"bench: {name} done in {time.perf_counter() - s0:.1f} s", flush=True)
     res["total_wall_s"] = time.perf_counter() - t0
+    res["load_average_after"] = load_average()
     return res

@@ -106,7 +106,10 @@ def _simulate_sizes(cfg: Config, out: dict[str, Any], deadline: Deadline) -> Non
     history: dict[str, list[tuple[int, float]]] = {}  # label -> [(robots, wall s per simulated s)]
     references: dict[int, Result] = {}
     for label in labels:
-        for n in cfg.ivp_followers if label == "solve_ivp" else cfg.sim_followers:
+        sizes = cfg.ivp_followers if label == "solve_ivp" else cfg.sim_followers
+        if label == "numpy":
+            sizes = tuple(n for n in sizes if n <= cfg.numpy_max_followers)
+        for n in sizes:
             sc = formation_scenario(n, cfg.sim_duration)
             skip = skip_reason(cfg, history.get(label, []), robots(sc), sc.duration, deadline)
             if skip:

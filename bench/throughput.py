@@ -26,6 +26,14 @@ from bench.machine import load_average
 from bench.simulation import formation_scenario, robots
 from bench.timing import Deadline
 
+#: integration-alone rows: the fused kernel on every core and on one, the ``mapaccum`` C path it
+#: replaced, and flatsim's NumPy backend (the same laws over the whole team's arrays per stage)
+ROWS = ("kernel", "kernel_1_thread", "mapaccum_c", "numpy_backend")
+#: goals of issue 14: robot-steps/s of the full N = 1000 run on 2 cores, and the fraction of the
+#: scalar bound the kernel reaches
+GOAL_FULL_RUN_1000 = 10e6
+GOAL_FRACTION_OF_BOUND = 0.5
+
 MICRO = r"""
 #include <math.h>
 #include <stdio.h>
@@ -103,7 +111,7 @@ def integration_inputs(sc: Any) -> tuple[Any, ...]:
 def integration_case(label: str, n_followers: int, duration: float, record_dt: float) -> dict[str, Any]:
     """The integration alone (no planning, no metrics): wall and CPU time, robot-steps/s."""
     from flatsim.sim import kernel as K
-    from flatsim.sim.integrators import Recording, integrate_mapaccum
+    from flatsim.sim.integrators import Recording, integrate_mapaccum, integrate_numpy
 
     sc = formation_scenario(n_followers, duration, record_dt=record_dt)
     loop, X0, jets, nominal = integration_inputs(sc)
@@ -117,12 +125,14 @@ def integration_case(label: str, n_followers: int, duration: float, record_dt: f
         t0, c0 = time.perf_counter(), time.process_time()
         if label == "mapaccum_c":
             integrate_mapaccum(loop, X0, jets, nominal, True)
+        elif label == "numpy_backend":
+            integrate_numpy(loop, X0, jets, nominal)
         elif kernel is not None:
             K.integrate_kernel(kernel, loop, X0, jets, nominal, rec.X, rec.aux, rec.steps, n_threads=threads)
         return time.perf_counter() - t0, time.process_time() - c0
 
-    first, _ = once()  # compiles (mapaccum), starts the threads, touches the recording
-    wall, cpu = once() if first < 20.0 else (first, _)
+    first, first_cpu = once()  # compiles (mapaccum), starts the threads, touches the recording
+    wall, cpu = once() if first < 20.0 else (first, first_cpu)
     steps = robots(sc) * loop.n_steps
     return {"label": label, "followers": n_followers, "robots": robots(sc), "duration_s": duration,
             "steps": loop.n_steps, "threads": threads, "wall_s": wall, "cpu_s": cpu, "first_wall_s": first,
@@ -133,12 +143,13 @@ def integration_case(label: str, n_followers: int, duration: float, record_dt: f
 def full_run_case(n_followers: int, duration: float, record_dt: float, timeout: float) -> dict[str, Any]:
     """A whole ``simulate.run`` (kernel backend) in a child process: wall, CPU, peak memory."""
     code = ("import json, sys, time; from bench.simulation import formation_scenario; from flatsim import simulate; "
+            "from flatsim.compiled import threads; "
             f"sc = formation_scenario({n_followers}, {duration!r}, record_dt={record_dt!r}); "
             "simulate.run(formation_scenario(2, 0.01)); "
             "t0, c0 = time.perf_counter(), time.process_time(); simulate.run(sc); "
             "import resource; rss = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss; "
             "print(json.dumps({'wall_s': time.perf_counter() - t0, 'cpu_s': time.process_time() - c0, "
-            "'peak_rss_gib': rss / 2**20}))")
+            "'peak_rss_gib': rss / 2**20, 'threads': threads()}))")
     proc = subprocess.Popen([sys.executable, "-c", code], cwd=Path(__file__).resolve().parents[1],
                             stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
     try:
@@ -171,9 +182,10 @@ def bench_throughput(cfg: Config, deadline: Deadline | None = None) -> dict[str,
     out["bound_scalar_all_threads"] = bound(out["micro"], follower_step, threads())
     out["integration"] = []
     for n in cfg.throughput_followers:
-        for label in ("kernel", "kernel_1_thread", "mapaccum_c"):
+        for label in cfg.throughput_rows:
             if (label == "mapaccum_c" and n > cfg.throughput_mapaccum_max) or \
-                    (label == "kernel_1_thread" and n > cfg.throughput_single_thread_max):
+                    (label == "kernel_1_thread" and n > cfg.throughput_single_thread_max) or \
+                    (label == "numpy_backend" and n > cfg.throughput_numpy_max):
                 continue
             duration = cfg.throughput_duration if n < 50_000 else min(cfg.throughput_duration, 5.0)
             if deadline.remaining() < cfg.reserve_s + 60:
@@ -203,3 +215,17 @@ def _ratios(out: dict[str, Any]) -> None:
     kern = {c["robots"]: c["wall_s"] / c["duration_s"] for c in out["integration"] if c["label"] == "kernel"}
     out["kernel_cost_growth"] = {f"{a}->{b}": {"robots_ratio": b / a, "time_ratio": kern[b] / kern[a]}
                                  for a in kern for b in kern if 9 * a < b < 11 * a}
+    full = {c["robots"]: c["wall_s"] / c["duration_s"] for c in out["full_runs"] if "wall_s" in c}
+    out["full_run_cost_growth"] = {f"{a}->{b}": {"robots_ratio": b / a, "time_ratio": full[b] / full[a]}
+                                   for a in full for b in full if 9 * a < b < 11 * a}
+    run_1000 = next((c for c in out["full_runs"] if c.get("robots") == 1000 and "wall_s" in c), None)
+    kernel_1000 = next((c for c in out["integration"] if c["label"] == "kernel" and c["robots"] == 1000), None)
+    out["goals"] = {
+        "full_run_1000_robot_steps_per_s": {
+            "goal": GOAL_FULL_RUN_1000, "measured": run_1000["robot_steps_per_s"] if run_1000 else None,
+            "threads": run_1000.get("threads") if run_1000 else None,
+            "fraction": run_1000["robot_steps_per_s"] / GOAL_FULL_RUN_1000 if run_1000 else None},
+        "kernel_1000_fraction_of_scalar_bound": {
+            "goal": GOAL_FRACTION_OF_BOUND,
+            "measured": kernel_1000.get("fraction_of_scalar_bound") if kernel_1000 else None,
+            "threads": kernel_1000["threads"] if kernel_1000 else None}}

@@ -14,9 +14,9 @@ from bench.timing import stats
 
 
 def default_tooling_commands(tmp: Path) -> dict[str, list[str]]:
-    """``make derive`` (its command, into ``tmp`` so ``generated/`` is left alone) and
-    ``make test``."""
-    return {"make derive": [sys.executable, "-m", "derive", "--out", str(tmp)], "make test": ["make", "test"]}
+    """``make derive`` (its command, into ``tmp`` so ``generated/`` is left alone). ``make test``
+    (6+ minutes) is not timed by default: ``make bench`` has to fit in about 10 minutes."""
+    return {"make derive": [sys.executable, "-m", "derive", "--out", str(tmp)]}
 
 
 def summary_line(output: str) -> str:

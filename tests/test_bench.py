@@ -23,7 +23,7 @@ ROOT = Path(__file__).resolve().parents[1]
 STATES = {"x", "y", "theta", "v", "omega"}
 #: the top-level keys of bench/results.json that later rounds compare
 TOP_KEYS = {"generated", "machine", "config", "section_wall_s", "load_average_at_start", "planning", "model",
-            "tooling", "simulation", "total_wall_s"}
+            "tooling", "simulation", "total_wall_s", "load_average_before", "load_average_after"}
 MODEL_LABELS = {"numpy_hand", "numpy_generated", "numpy_flatsim_model", "casadi_loop", "casadi_map", "casadi_map_dm",
                 "casadi_c", "casadi_c_dm"}
 
@@ -169,3 +169,37 @@ def test_the_package_has_no_benchmark_and_the_bench_imports_no_private_flatsim_n
                 continue
             private = [n for n in names if any(part.startswith("_") for part in n.split("."))]
             assert not private, f"{path.name}: imports private {private}"
+
+
+def test_throughput_rows_goals_and_load_averages(results):
+    res, out = results
+    t = res["simulation"]["throughput"]
+    from bench.throughput import ROWS
+
+    labels = {c["label"] for c in t["integration"]}
+    assert labels == set(ROWS)
+    for c in t["integration"]:
+        assert c["threads"] >= 1 and c["wall_s"] > 0 and c["cpu_s"] >= 0
+        # robot-steps: robots x steps of the case, as counted from the scenario
+        assert c["robot_steps_per_s"] == pytest.approx(c["robots"] * c["steps"] / c["wall_s"])
+    assert {c["robots"] for c in t["full_runs"]} == {3, 30} and all("threads" in c for c in t["full_runs"])
+    assert set(t["goals"]) == {"full_run_1000_robot_steps_per_s", "kernel_1000_fraction_of_scalar_bound"}
+    assert t["goals"]["full_run_1000_robot_steps_per_s"]["goal"] == 10e6
+    assert t["goals"]["full_run_1000_robot_steps_per_s"]["measured"] is None  # no N = 1000 run in --quick
+    assert len(res["load_average_before"]) == 3 and len(res["load_average_after"]) == 3
+    text = (out / "BENCH.md").read_text()
+    assert "before the run" in text and "Goal: 10 M robot-steps/s" in text
+
+
+def test_cli_selects_sizes_and_rows_and_rejects_bad_ones(tmp_path):
+    ok = subprocess.run([sys.executable, "-m", "bench", "--out", str(tmp_path), "--quick", "--sections", "simulation",
+                         "--sizes", "3", "--rows", "kernel"], cwd=ROOT, capture_output=True, text=True, timeout=300)
+    assert ok.returncode == 0, ok.stderr
+    t = json.loads((tmp_path / "results.json").read_text())["simulation"]["throughput"]
+    assert [(c["label"], c["robots"]) for c in t["integration"]] == [("kernel", 3)]
+    assert [c["robots"] for c in t["full_runs"]] == [3]
+    for args, word in ((["--sizes", "3,x"], "--sizes"), (["--sizes", "1"], "--sizes"), (["--rows", "jax"], "--rows")):
+        bad = subprocess.run([sys.executable, "-m", "bench", "--out", str(tmp_path), "--quick", *args], cwd=ROOT,
+                             capture_output=True, text=True, timeout=120)
+        assert bad.returncode == 2, args
+        assert word in bad.stderr.strip().splitlines()[-1]

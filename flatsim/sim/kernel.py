@@ -3,11 +3,20 @@
 Each robot's whole RK4 step (the four stages unrolled, :func:`flatsim.integrate.rk4_stages`
 over CasADi SX) is one SX Function built from :func:`flatsim.sim.closed_loop.robot_rates`, so
 the kernel carries whatever control laws and plant are current; :func:`casadi.cse` shares the
-trig and the generated model maps between the laws and the plant. CasADi generates its C, a
-small driver (:data:`DRIVER`) runs a tree-level group of robots over many steps, one robot
-per OpenMP iteration (a thread owns a robot for a whole chunk of steps, its state in
-registers), and the system compiler builds both into one cached shared library loaded with
-:mod:`ctypes`; NumPy buffers are passed as pointers, nothing is converted element by element.
+generated model maps between the laws and the plant, and :func:`share_trig` re-emits the step
+with its trigonometry shared: a parent broadcasts cos and sin of its heading at each stage, cos
+and sin of a follower's bearing phi (eq 28) sit in its parameter row, and ``cos(phi +
+theta_j)`` becomes the angle-sum identity, so a follower's step computes only the sin/cos pair
+of its own heading per stage (4 pairs a step instead of 8). Structural parameters (law masks,
+``follow``) that all robots of a kind share are compiled in as constants. CasADi generates its
+C, a small driver (:data:`DRIVER`) runs a tree-level group of robots over many steps, robots in
+OpenMP chunks of 8 handed out dynamically (a thread owns a robot for a whole chunk of steps,
+its state in registers; a thread descheduled by other load does not hold up the group), the
+step functions called directly so the compiler inlines them, and the system compiler builds
+both into one cached shared library loaded with :mod:`ctypes`; NumPy buffers are passed as
+pointers, nothing is converted element by element. States a law leaves constant (on the
+kinematic plant with the flatness law: ``v, omega`` and the PID states) cost no arithmetic, as
+CasADi folds their zero rates; they are only copied.
 
 Order of work per chunk of steps: the leaders' groups first (they depend on no one), writing
 their broadcast at each RK4 stage of each step; then each tree level's followers, reading their
@@ -46,8 +55,10 @@ if TYPE_CHECKING:
 
     from flatsim.model import FloatArray
 
-#: compiler flags; ``-fopenmp`` is dropped (one thread) when the compiler lacks OpenMP
-FLAGS = ("-O3", "-fPIC", "-shared", "-fno-math-errno")
+#: compiler flags; ``-fopenmp`` is dropped (one thread) when the compiler lacks OpenMP;
+#: ``-fno-semantic-interposition`` lets the compiler inline the step functions and CasADi's
+#: helpers (``casadi_sq``) into the driver's loop instead of calling them through the PLT
+FLAGS = ("-O3", "-fPIC", "-shared", "-fno-math-errno", "-fno-semantic-interposition")
 OPENMP = ("-fopenmp",)
 #: bytes of per-chunk buffers (stage broadcasts, exogenous columns) the chunk length aims at
 CHUNK_BYTES = 64 * 2**20
@@ -308,7 +319,7 @@ CASADI_SYMBOL_EXPORT int flatsim_kernel_group(
   int follower = kind >= 2, has_children = (kind % 2) == 0;
   long long i;
   if (!f) return 1;
-#pragma omp parallel for schedule(static) num_threads(threads)
+#pragma omp parallel for schedule(dynamic, 8) num_threads(threads)
   for (i = start; i < stop; ++i) {{
     double x[NX], xn[NX], aux[NAUX], w[SZ_W + 1];
     casadi_int iw[SZ_IW + 1];
@@ -334,7 +345,9 @@ CASADI_SYMBOL_EXPORT int flatsim_kernel_group(
       res[0] = xn;
       res[1] = aux;
       res[2] = has_children ? bcbuf + (j * n_par + bc_slot[i]) * NBC4 : 0;
-      f(arg, res, iw, w, 0);
+      switch (kind) {{  /* direct calls (inlined; the switch is hoisted out of the loop) */
+{calls}
+      }}
       if (rec_slot[j] >= 0) {{
         memcpy(rec_x + (rec_slot[j] * n + i) * NX, x, sizeof x);
         memcpy(rec_aux + (rec_slot[j] * n + i) * NAUX, aux, sizeof aux);
@@ -369,10 +382,13 @@ def kernel_source(functions: dict[tuple[bool, bool], ca.Function]) -> str:
         source = Path(tmp, "flatsim_kernel.c").read_text()
     fs = list(functions.values())
     cases = "\n".join(f"    case {KINDS.index(kind)}: return {f.name()};" for kind, f in functions.items())
+    calls = "\n".join(f"        case {KINDS.index(kind)}: {f.name()}(arg, res, iw, w, 0); break;"
+                      for kind, f in functions.items())
     driver = DRIVER.format(nx=len(STATE), naux=len(AUX), nbc4=4 * BC_WIDTH, np=PARAM_WIDTH, nnom=len(NOMINAL),
                            plan_width=PLAN_WIDTH,
                            nexo=len(EXO), sz_arg=max(f.sz_arg() for f in fs), sz_res=max(f.sz_res() for f in fs),
-                           sz_iw=max(f.sz_iw() for f in fs), sz_w=max(f.sz_w() for f in fs), cases=cases)
+                           sz_iw=max(f.sz_iw() for f in fs), sz_w=max(f.sz_w() for f in fs), cases=cases,
+                           calls=calls)
     return source + driver
 
 

@@ -270,8 +270,13 @@ def collect(sc: Scenario, team: Team, plan: FlatTrajectory, time: npt.NDArray[np
     refs: PerRobot = {}
     inputs: PerRobot = {}
     torques: PerRobot = {}
+    # every robot's [x, y, theta, v] in one robot-major array (one vectorised copy, not one per
+    # robot); each robot's entry is a contiguous view of it
+    pose_v = np.empty((team.n, len(t), 4), dtype=hist.dtype)
+    pose_v[..., :3] = hist[:, :, S.pose].transpose(1, 0, 2)
+    pose_v[..., 3] = aux[:, :, A.v].T
     for i, (variant, robot) in enumerate(zip(team.variant, team.robot, strict=True)):
-        states.setdefault(variant, {})[robot] = np.column_stack([hist[:, i, S.pose], aux[:, i, A.v]])
+        states.setdefault(variant, {})[robot] = pose_v[i]
         refs.setdefault(variant, {})[robot] = aux[:, i, A.reference]
         inputs.setdefault(variant, {})[robot] = aux[:, i, A.inputs]
         if sc.plant == "torque":
