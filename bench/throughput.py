@@ -127,7 +127,7 @@ def integration_case(label: str, n_followers: int, duration: float, record_dt: f
             integrate_mapaccum(loop, X0, jets, nominal, True)
         elif label == "numpy_backend":
             integrate_numpy(loop, X0, jets, nominal)
-        elif kernel is not None:
+        elif label.startswith("kernel") and kernel is not None:
             K.integrate_kernel(kernel, loop, X0, jets, nominal, rec.X, rec.aux, rec.steps, n_threads=threads)
         return time.perf_counter() - t0, time.process_time() - c0
 

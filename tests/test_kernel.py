@@ -151,3 +151,33 @@ def test_operation_count_of_a_known_function():
     x = ca.SX.sym("x", 2)
     f = ca.Function("f", [x], [ca.vertcat(ca.sin(x[0]) * x[1] + 3.0, ca.cos(x[0]))])
     assert K.operation_count(f) == {"flops": 4, "sin": 1, "cos": 1}
+
+
+def test_share_trig_uses_known_trig_and_the_angle_sum_identity():
+    """cos(theta + phi), sin(theta - phi) and 2 cos(theta) with the trig of theta and phi given as inputs
+    (as a parent's broadcast and a parameter row give them): no sin or cos is left, and the values are the
+    hand-evaluated trig of the sum and the difference."""
+    import math
+
+    import casadi as ca
+
+    x, c = ca.SX.sym("x", 2), ca.SX.sym("c", 4)  # x = (theta, phi), c = (cos phi, sin phi, cos theta, sin theta)
+    f = ca.Function("f", [x, c], [ca.vertcat(ca.cos(x[0] + x[1]), ca.sin(x[0] - x[1]), 2 * ca.cos(x[0]))])
+    known = {(0, 1): ((1, 0), (1, 1)), (0, 0): ((1, 2), (1, 3))}
+    g = K.share_trig(f, known)
+    assert (K.operation_count(f)["sin"], K.operation_count(f)["cos"]) == (1, 2)
+    assert (K.operation_count(g)["sin"], K.operation_count(g)["cos"]) == (0, 0)
+    theta, phi = 0.7, -2.3
+    got = np.array(g([theta, phi], [math.cos(phi), math.sin(phi), math.cos(theta), math.sin(theta)])).ravel()
+    np.testing.assert_allclose(got, [math.cos(theta + phi), math.sin(theta - phi), 2 * math.cos(theta)],
+                               rtol=0, atol=1e-15)
+    as_written = K.share_trig(f, known, angle_sum=False)  # no identity: the sum and difference keep their trig
+    assert (K.operation_count(as_written)["sin"], K.operation_count(as_written)["cos"]) == (1, 1)
+
+
+def test_a_flatness_followers_step_computes_one_sin_cos_pair_per_stage():
+    """The follower's own heading at each of the four RK4 stages; its parent's heading trig comes in the
+    broadcast, cos/sin phi in the parameter row, cos(phi + theta_j) by the angle-sum identity."""
+    loop = ClosedLoop.of(formation(4, "grid", topology="leader", controller="flatness", duration=0.01))
+    count = K.operation_count(K.robot_step(loop, True, False))
+    assert (count["sin"], count["cos"]) == (4, 4)
