@@ -3,9 +3,12 @@
 Measured in one run: the scalar flop rate and the time of a sin+cos pair (a C micro-benchmark
 built with the system compiler), the fused kernel's operation count (CasADi's instruction list
 of the per-robot step), hence the bound ``threads / (flops / flop_rate + pairs * pair_time)``;
-then the integration alone per backend (the fused kernel on every core and on one, the
-``mapaccum`` C path it replaced), wall and CPU time, and whole runs of the kernel in a child
-process with its peak memory (``ru_maxrss``), at the sizes of :class:`bench.config.Config`.
+then the integration alone per backend (:data:`ROWS`: the fused kernel on every core and on
+one, the ``mapaccum`` C path it replaced, flatsim's NumPy backend), wall and CPU time, and whole
+runs of the kernel in a child process with its peak memory (``ru_maxrss``) and thread count, at
+the sizes of :class:`bench.config.Config` (``python -m bench --sizes/--rows`` select some); the
+cost growth from N to 10 N and the goals of issue 14 (:data:`GOAL_FULL_RUN_1000`,
+:data:`GOAL_FRACTION_OF_BOUND`) with the measured fractions.
 """
 
 from __future__ import annotations
