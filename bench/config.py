@@ -52,10 +52,10 @@ class Config:
     throughput_duration: float = 3.0
     throughput_mapaccum_max: int = 999
     throughput_single_thread_max: int = 9_999
-    #: the NumPy backend row (flatsim's reference integrator, a baseline) runs up to this many followers
+    #: the NumPy rows (flatsim's NumPy backend, the fused step in NumPy: baselines) run up to this many followers
     throughput_numpy_max: int = 99
     #: integration-alone rows to run (``--rows``), of :data:`bench.throughput.ROWS`
-    throughput_rows: tuple[str, ...] = ("kernel", "kernel_1_thread", "mapaccum_c", "numpy_backend")
+    throughput_rows: tuple[str, ...] = ("kernel", "kernel_1_thread", "mapaccum_c", "numpy_backend", "numpy_fused")
     #: whole runs of the kernel backend in a child process (followers, simulated seconds)
     full_runs: tuple[tuple[int, float], ...] = ((2, DURATION), (99, DURATION), (999, DURATION), (9_999, DURATION),
                                                 (99_999, 5.0))

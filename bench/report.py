@@ -281,8 +281,10 @@ def _md_throughput(t: dict[str, Any]) -> list[str]:
             "1 ms steps). `kernel`: the fused per-robot RK4 kernel (`flatsim.sim.kernel`, the compiled path of "
             "`backend=\"casadi\"`); `kernel_1_thread`: the same on one thread; `mapaccum_c`: the `mapaccum` "
             "C path it replaced (`flatsim.sim.integrators.integrate_mapaccum`); `numpy_backend`: flatsim's NumPy "
-            "backend (the same laws over the whole team's arrays, one stage at a time; numba and JAX are not "
-            "installed, so no rows for them). Each case runs once untimed "
+            "backend (the same laws over the whole team's arrays, one stage at a time); `numpy_fused`: the "
+            "kernel's own fused step replayed over NumPy arrays, one NumPy operation per CasADi instruction "
+            "(`bench/numpy_fused.py`; its final state is compared with the kernel's). numba and JAX are not "
+            "installed, so no rows for them. The NumPy rows are timed once. Each other case runs once untimed "
             "(compilation, thread start-up) when that run is shorter than 20 s, then timed. Fraction of bound: "
             "wall robot-steps/s over the bound for the threads used.", "",
             "| robots | backend | threads | simulated s | wall | CPU | robot-steps/s (wall) | per CPU-s | "
@@ -290,7 +292,9 @@ def _md_throughput(t: dict[str, Any]) -> list[str]:
     for c in t.get("integration", []):
         frac = c.get("fraction_of_scalar_bound")
         per_cpu = c.get("robot_steps_per_cpu_s")
-        out.append(f"| {c['robots']:,} | {c['label']} | {c['threads']} | {c['duration_s']:g} | {c['wall_s']:.2f} s | "
+        label = c["label"] + (f" (final state {c['max_difference_to_kernel']:.0e} from the kernel's)"
+                              if "max_difference_to_kernel" in c else "")
+        out.append(f"| {c['robots']:,} | {label} | {c['threads']} | {c['duration_s']:g} | {c['wall_s']:.2f} s | "
                    f"{c['cpu_s']:.2f} s | {c['robot_steps_per_s'] / 1e6:.2f} M | "
                    f"{'-' if per_cpu is None else f'{per_cpu / 1e6:.2f} M'} | "
                    f"{'-' if frac is None else f'{frac:.0%}'} |")

@@ -26,12 +26,14 @@ import numpy as np
 
 from bench.config import Config
 from bench.machine import load_average
+from bench.numpy_fused import integrate_numpy_fused
 from bench.simulation import formation_scenario, robots
 from bench.timing import Deadline
 
 #: integration-alone rows: the fused kernel on every core and on one, the ``mapaccum`` C path it
 #: replaced, and flatsim's NumPy backend (the same laws over the whole team's arrays per stage)
-ROWS = ("kernel", "kernel_1_thread", "mapaccum_c", "numpy_backend")
+#: and the kernel's own step replayed over NumPy arrays (:mod:`bench.numpy_fused`)
+ROWS = ("kernel", "kernel_1_thread", "mapaccum_c", "numpy_backend", "numpy_fused")
 #: goals of issue 14: robot-steps/s of the full N = 1000 run on 2 cores, and the fraction of the
 #: scalar bound the kernel reaches
 GOAL_FULL_RUN_1000 = 10e6
@@ -123,6 +125,7 @@ def integration_case(label: str, n_followers: int, duration: float, record_dt: f
     kernel = K.kernel_for(loop) if label.startswith("kernel") else None
     build_s = time.perf_counter() - t_build
     rec = Recording(loop.n_steps, loop.record_every, loop.team.n)
+    final: dict[str, Any] = {}
 
     def once() -> tuple[float, float]:
         t0, c0 = time.perf_counter(), time.process_time()
@@ -130,17 +133,25 @@ def integration_case(label: str, n_followers: int, duration: float, record_dt: f
             integrate_mapaccum(loop, X0, jets, nominal, True)
         elif label == "numpy_backend":
             integrate_numpy(loop, X0, jets, nominal)
+        elif label == "numpy_fused":
+            final["X"] = integrate_numpy_fused(loop, X0, jets, nominal)
         elif label.startswith("kernel") and kernel is not None:
             K.integrate_kernel(kernel, loop, X0, jets, nominal, rec.X, rec.aux, rec.steps, n_threads=threads)
         return time.perf_counter() - t0, time.process_time() - c0
 
     first, first_cpu = once()  # compiles (mapaccum), starts the threads, touches the recording
-    wall, cpu = once() if first < 20.0 else (first, first_cpu)
+    # the NumPy rows are slow and have nothing to warm up: timed once
+    wall, cpu = once() if first < 20.0 and not label.startswith("numpy") else (first, first_cpu)
+    extra: dict[str, Any] = {}
+    if label == "numpy_fused":  # the same step as the kernel: the same final state
+        ref = Recording(loop.n_steps, loop.record_every, loop.team.n)
+        K.integrate_kernel(K.kernel_for(loop), loop, X0, jets, nominal, ref.X, ref.aux, ref.steps)
+        extra["max_difference_to_kernel"] = float(np.abs(final["X"] - ref.X[-1]).max())
     steps = robots(sc) * loop.n_steps
     return {"label": label, "followers": n_followers, "robots": robots(sc), "duration_s": duration,
             "steps": loop.n_steps, "threads": threads, "wall_s": wall, "cpu_s": cpu, "first_wall_s": first,
             "kernel_lookup_s": build_s,
-            "robot_steps_per_s": steps / wall, "robot_steps_per_cpu_s": steps / cpu if cpu > 0 else None}
+            "robot_steps_per_s": steps / wall, "robot_steps_per_cpu_s": steps / cpu if cpu > 0 else None, **extra}
 
 
 def full_run_case(n_followers: int, duration: float, record_dt: float, timeout: float) -> dict[str, Any]:
@@ -188,7 +199,7 @@ def bench_throughput(cfg: Config, deadline: Deadline | None = None) -> dict[str,
         for label in cfg.throughput_rows:
             if (label == "mapaccum_c" and n > cfg.throughput_mapaccum_max) or \
                     (label == "kernel_1_thread" and n > cfg.throughput_single_thread_max) or \
-                    (label == "numpy_backend" and n > cfg.throughput_numpy_max):
+                    (label.startswith("numpy") and n > cfg.throughput_numpy_max):
                 continue
             duration = cfg.throughput_duration if n < 50_000 else min(cfg.throughput_duration, 5.0)
             if deadline.remaining() < cfg.reserve_s + 60:

@@ -183,6 +183,9 @@ def test_throughput_rows_goals_and_load_averages(results):
         # robot-steps: robots x steps of the case, as counted from the scenario
         assert c["robot_steps_per_s"] == pytest.approx(c["robots"] * c["steps"] / c["wall_s"])
     assert {c["robots"] for c in t["full_runs"]} == {3, 30} and all("threads" in c for c in t["full_runs"])
+    # the fused step replayed in NumPy is the kernel's own arithmetic: the same final state
+    fused = [c for c in t["integration"] if c["label"] == "numpy_fused"]
+    assert fused and all(c["max_difference_to_kernel"] < 1e-12 for c in fused)
     assert set(t["goals"]) == {"full_run_1000_robot_steps_per_s", "kernel_1000_fraction_of_scalar_bound"}
     assert t["goals"]["full_run_1000_robot_steps_per_s"]["goal"] == 10e6
     assert t["goals"]["full_run_1000_robot_steps_per_s"]["measured"] is None  # no N = 1000 run in --quick
