@@ -3,6 +3,7 @@
 Subcommands
 -----------
 simulate   run a scenario, write metrics.json, timeseries.npz, figures, formation.gif, REPORT.md
+           (``--quick``: metrics.json and REPORT.md only)
 compare    several result folders side by side in one Markdown report
 animate    animate a result folder into a GIF (or MP4 with ffmpeg)
 scenarios  list the shipped scenarios
@@ -91,17 +92,37 @@ def _simulate(args: argparse.Namespace) -> int:
         if numeric:
             notices.append(f"warning: {len(numeric)} numerical warnings during the run (first: {numeric[0].message})")
         notes = [f"Simulated in {elapsed:.2f} s ({args.backend} backend).", *notices]
-        saved = results.save(result, out, figures=not args.no_figures, animation=not args.no_animation,
-                             notes=notes, compare=others, flag="--out")
+        quick = args.quick
+        saved = results.save(result, out, figures=not (quick or args.no_figures),
+                             animation=not (quick or args.no_animation), timeseries=not quick, notes=notes,
+                             compare=others, flag="--out", workers=_workers(args.workers))
     for w in notices:
         print(w, file=sys.stderr)
     n_robots = len(result.metrics["controllers"].get(result.primary, {}))
     print(f"{sc.name}, {result.primary} control, {n_robots} robots; worst tracking:")
     print("\n".join(results.worst_robots(result.metrics, result.primary)))
-    print(f"wrote {args.out}: metrics.json, REPORT.md, timeseries.npz"
-          + (", formation.gif" if not args.no_animation else "")
-          + f" and {len(saved.figures)} figures in {time.perf_counter() - start:.1f} s")
+    written = ["metrics.json", "REPORT.md", *(["timeseries.npz"] if "timeseries.npz" in saved.files else []),
+               *(["formation.gif"] if "formation.gif" in saved.files else [])]
+    phases = ", ".join(f"{name} {seconds:.1f} s" for name, seconds in
+                       [("simulation", elapsed), *((k, saved.timings[k]) for k in PHASES if k in saved.timings)])
+    print(f"wrote {args.out}: {', '.join(written)} and {len(saved.figures)} figures in "
+          f"{time.perf_counter() - start:.1f} s ({phases})")
     return 0
+
+
+#: the phases of ``flatsim simulate`` after the simulation, as :func:`flatsim.results.save` times them
+PHASES = ("timeseries", "animation", "figures", "report")
+
+
+def _workers(value: int | None) -> int:
+    """``--workers``: figure worker processes (default: :func:`flatsim.plots.default_workers`)."""
+    if value is None:
+        from flatsim.plots import default_workers
+
+        return default_workers()
+    if value < 0:
+        raise ValueError(f"--workers: a number of processes >= 0, got {value}")
+    return value
 
 
 def _compare(args: argparse.Namespace) -> int:
@@ -192,6 +213,11 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--backend", choices=("casadi", "numpy"), default="casadi", help="simulation backend")
     p.add_argument("--no-figures", action="store_true", help="skip the PNG figures")
     p.add_argument("--no-animation", action="store_true", help="skip formation.gif")
+    p.add_argument("--quick", action="store_true",
+                   help="metrics.json and REPORT.md only: no figures, no formation.gif, no timeseries.npz")
+    p.add_argument("--workers", type=int, default=None, metavar="N",
+                   help="figure worker processes besides this one (0: draw here; default: one per core beyond "
+                        "the first)")
     p.add_argument("--compare", nargs="*", default=[], metavar="DIR",
                    help="result folders to show side by side in REPORT.md")
     p.set_defaults(func=_simulate)
@@ -203,7 +229,9 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("result_dir", help="folder written by simulate")
     p.add_argument("--out", default=None, help="output .gif (or .mp4 with ffmpeg); default RESULT_DIR/formation.gif")
     p.add_argument("--controller", default=None, help="controller to show (default: the primary one)")
-    p.add_argument("--frames", type=int, default=100, help="number of frames")
+    p.add_argument("--frames", type=int, default=None,
+                   help="number of frames (default: 10 per second at the smallest whole speed-up of real time that "
+                        "plays the run in at most 8 s)")
     p.set_defaults(func=_animate)
     p = sub.add_parser("scenarios", help="list shipped scenarios", formatter_class=fmt)
     p.set_defaults(func=_scenarios)

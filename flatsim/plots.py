@@ -7,8 +7,13 @@ controllers allow and returns ``[(file name, title)]`` for the report;
 
 from __future__ import annotations
 
+import os
+from collections.abc import Callable
+from concurrent.futures import Future, ProcessPoolExecutor
+from concurrent.futures.process import BrokenProcessPool
 from pathlib import Path
 
+import matplotlib
 import matplotlib.pyplot as plt  # the CLI selects Agg (MPLBACKEND); notebooks keep their inline backend
 import numpy as np  # noqa: E402
 
@@ -278,41 +283,40 @@ def thinned(result, max_points: int = MAX_POINTS):
                                references=pick(result.references), inputs=pick(result.inputs))
 
 
-def all_figures(result, out: Path) -> list[tuple[str, str]]:
-    """Write every figure the simulated controllers allow; ``[(file name, title)]``.
+#: one figure to draw: ``(file name, title, draw, args)``, drawn as ``draw(result, *args, path, title)``;
+#: ``draw`` is a function of this module and ``args`` plain values, so a job pickles to a worker process
+FigureJob = tuple[str, str, Callable[..., None], tuple]
+
+
+def figure_jobs(result) -> list[FigureJob]:
+    """Every figure the simulated controllers allow, in report order (:func:`all_figures` draws them).
 
     The dissertation's Figures 10-33 (follower 1 and 2 carry its numbers), per-robot
     tracking and formation figures for every further follower when the team has at most
     :data:`MAX_ROBOT_FIGURES` followers, team figures (error envelope, closest approach,
-    paths on a colour map) for any team with followers, and the overview. File names built
-    from robot names are confined to ``out`` (:func:`flatsim.io.confined`).
+    paths on a colour map) for any team with followers, and the overview. File names are
+    built from robot names; :func:`all_figures` confines them to its output folder.
     """
-    out = Path(out)
-    result = thinned(result)
     have = set(result.scenario.controllers)
     followers = [f.name for f in result.scenario.followers]
     pid = [v for v in ("pid_as_printed", "pid") if v in have]
-    figs: list[tuple[str, str]] = []
+    jobs: list[FigureJob] = []
 
-    def add(name: str, title: str, draw) -> None:
-        path = confined(out, name)
-        draw(path, title)
-        figs.append((path.name, title))
+    def add(name: str, title: str, draw: Callable[..., None], *args) -> None:
+        jobs.append((name, title, draw, args))
 
     for order, fig_no, what in ((0, 10, "flat output trajectories"), (1, 11, "velocity trajectories"),
                                 (2, 12, "acceleration trajectories")):
         add(f"fig{fig_no}_plan_{['position', 'velocity', 'acceleration'][order]}.png",
-            f"Figure {fig_no}: {what} of the leader plan",
-            lambda p, t, o=order: plan_figure(result, o, p, t))
+            f"Figure {fig_no}: {what} of the leader plan", plan_figure, order)
     if "open_loop" in have:
-        add("fig13_leader_open_loop.png", "Figure 13: leader open-loop tracking",
-            lambda p, t: tracking_figure(result, ["open_loop"], "leader", p, t))
+        add("fig13_leader_open_loop.png", "Figure 13: leader open-loop tracking", tracking_figure, ["open_loop"],
+            "leader")
     if "flatness" in have:
-        add("fig14_leader_flatness.png", "Figure 14: leader with the flatness controller",
-            lambda p, t: tracking_figure(result, ["flatness"], "leader", p, t))
+        add("fig14_leader_flatness.png", "Figure 14: leader with the flatness controller", tracking_figure,
+            ["flatness"], "leader")
     if followers:
-        add("fig15_formation_references.png", "Figure 15: formation reference trajectories",
-            lambda p, t: references_figure(result, p, t))
+        add("fig15_formation_references.png", "Figure 15: formation reference trajectories", references_figure)
     numbers = {
         ("open_loop", 0): (16, 17, 18), ("open_loop", 1): (19, 20, 21),
         ("pid", 0): (22, 23, 24), ("pid", 1): (25, 26, 26),
@@ -327,40 +331,162 @@ def all_figures(result, out: Path) -> list[tuple[str, str]]:
         label = {"open_loop": "open loop", "pid": "PID", "flatness": "flatness"}[group]
         for i, robot in enumerate(per_robot):
             if i >= 2:  # beyond the dissertation's two followers: unnumbered, distance and bearing in one
-                add(f"{robot}_{group}_tracking.png", f"{robot} {label} F1/F2 tracking",
-                    lambda p, t, v=variants, r=robot: tracking_figure(result, v, r, p, t))
+                add(f"{robot}_{group}_tracking.png", f"{robot} {label} F1/F2 tracking", tracking_figure, variants,
+                    robot)
                 add(f"{robot}_{group}_formation.png", f"{robot} {label} separation distance and bearing",
-                    lambda p, t, v=variants, r=robot: formation_figure(result, v, r, (0, 1), p, t))
+                    formation_figure, variants, robot, (0, 1))
                 continue
             n_track, n_dist, n_bear = numbers[(group, i)]
             add(f"fig{n_track}_{robot}_{group}_tracking.png", f"Figure {n_track}: {robot} {label} F1/F2 tracking",
-                lambda p, t, v=variants, r=robot: tracking_figure(result, v, r, p, t))
+                tracking_figure, variants, robot)
             if n_dist == n_bear:
                 add(f"fig{n_dist}_{robot}_{group}_formation.png",
-                    f"Figure {n_dist}: {robot} {label} separation distance and bearing",
-                    lambda p, t, v=variants, r=robot: formation_figure(result, v, r, (0, 1), p, t))
+                    f"Figure {n_dist}: {robot} {label} separation distance and bearing", formation_figure, variants,
+                    robot, (0, 1))
             else:
                 add(f"fig{n_dist}_{robot}_{group}_distance.png",
-                    f"Figure {n_dist}: {robot} {label} separation distance",
-                    lambda p, t, v=variants, r=robot: formation_figure(result, v, r, (0,), p, t))
+                    f"Figure {n_dist}: {robot} {label} separation distance", formation_figure, variants, robot, (0,))
                 add(f"fig{n_bear}_{robot}_{group}_bearing.png", f"Figure {n_bear}: {robot} {label} bearing",
-                    lambda p, t, v=variants, r=robot: formation_figure(result, v, r, (1,), p, t))
+                    formation_figure, variants, robot, (1,))
     if pid and "flatness" in have and followers:
-        add("fig32_pid_vs_flatness_paths.png", "Figure 32: follower paths, PID against flatness",
-            lambda p, t: xy_comparison_figure(result, [*pid, "flatness"], p, t))
+        add("fig32_pid_vs_flatness_paths.png", "Figure 32: follower paths, PID against flatness", xy_comparison_figure,
+            [*pid, "flatness"])
         add("fig33_pid_vs_flatness_formation.png",
-            f"Figure 33: {followers[0]} distance and bearing, PID against flatness",
-            lambda p, t: formation_figure(result, [*pid, "flatness"], followers[0], (0, 1), p, t))
+            f"Figure 33: {followers[0]} distance and bearing, PID against flatness", formation_figure,
+            [*pid, "flatness"], followers[0], (0, 1))
     if followers:
         add("team_formation_error.png", f"Team: follower position error envelope ({len(followers)} followers)",
-            lambda p, t: team_error_figure(result, p, t))
-        add("team_min_distance.png", "Team: smallest inter-robot distance",
-            lambda p, t: team_distance_figure(result, p, t))
-        add("team_paths.png", f"Team: paths under {result.primary} control, followers by index",
-            lambda p, t: team_paths_figure(result, result.primary, p, t))
-    add("overview_formation.png", f"Overview: the formation under {result.primary} control",
-        lambda p, t: overview_figure(result, result.primary, p, t))
-    return figs
+            team_error_figure)
+        add("team_min_distance.png", "Team: smallest inter-robot distance", team_distance_figure)
+        add("team_paths.png", f"Team: paths under {result.primary} control, followers by index", team_paths_figure,
+            result.primary)
+    add("overview_formation.png", f"Overview: the formation under {result.primary} control", overview_figure,
+        result.primary)
+    return jobs
+
+
+def default_workers() -> int:
+    """Figure worker processes worth starting: one per usable core beyond the first (0 on one core)."""
+    try:
+        cores = len(os.sched_getaffinity(0))
+    except AttributeError:  # not on Linux
+        cores = os.cpu_count() or 1
+    return max(0, min(cores - 1, MAX_WORKERS))
+
+
+#: figure worker processes at most (a worker costs an interpreter start and a Matplotlib import)
+MAX_WORKERS = 4
+#: fewer figures than this are drawn in process (a worker's start costs about as much as a few figures)
+MIN_PARALLEL = 4
+
+_WORKER_RESULT = None
+
+
+def _start_worker(result_file: str, rc: dict) -> None:
+    """Worker initialiser: Agg, the parent's rcParams (so a figure is the same bytes either way), the result.
+
+    The result comes through a private temporary file, not the process's start arguments:
+    a start message beyond a pipe's buffer would block the parent until the worker had
+    imported Matplotlib.
+    """
+    import pickle
+    import signal
+
+    global _WORKER_RESULT
+    signal.signal(signal.SIGINT, signal.SIG_IGN)  # the parent handles Ctrl-C and shuts the pool down
+    plt.switch_backend("Agg")
+    matplotlib.rcParams.update(rc)
+    with open(result_file, "rb") as f:
+        _WORKER_RESULT = pickle.load(f)  # noqa: S301 -- our own file, mode 0600, written just before
+
+
+def _draw_in_worker(draw: Callable[..., None], args: tuple, path: str, title: str) -> None:
+    draw(_WORKER_RESULT, *args, Path(path), title)
+
+
+class FigureRun:
+    """The figures of a result being drawn: on worker processes while the caller does other work.
+
+    ``FigureRun(result, out, workers)`` queues every figure of :func:`figure_jobs` on
+    ``workers`` spawned processes (0: none, nothing starts until :meth:`finish`);
+    :meth:`finish` draws in this process every figure no worker has started yet, last
+    first, waits for the others and returns ``[(file name, title)]`` in report order. A pool
+    that cannot start (for instance a ``__main__`` that spawning cannot re-import) falls
+    back to drawing here. Figures are written atomically (:func:`flatsim.io.write_atomic`)
+    into ``out``; use it as a context manager so an error stops the pool before ``out``
+    goes away.
+    """
+
+    def __init__(self, result, out: Path, workers: int = 0) -> None:
+        out = Path(out)
+        self.result = thinned(result)
+        self.jobs = figure_jobs(self.result)
+        self.paths = [confined(out, name) for name, *_ in self.jobs]
+        self.futures: list[Future | None] = [None] * len(self.jobs)
+        self.pool: ProcessPoolExecutor | None = None
+        self._result_file: str | None = None
+        if workers > 0 and len(self.jobs) >= MIN_PARALLEL:
+            import multiprocessing
+            import pickle
+            import tempfile
+
+            fd, self._result_file = tempfile.mkstemp(prefix="flatsim-figures-", suffix=".pickle")
+            with os.fdopen(fd, "wb") as f:
+                pickle.dump(self.result, f, protocol=pickle.HIGHEST_PROTOCOL)
+            rc = {k: v for k, v in matplotlib.rcParams.items() if k != "backend"}
+            self.pool = ProcessPoolExecutor(min(workers, len(self.jobs)), multiprocessing.get_context("spawn"),
+                                            initializer=_start_worker, initargs=(self._result_file, rc))
+            self.futures = [self.pool.submit(_draw_in_worker, draw, args, str(path), title)
+                            for (_, title, draw, args), path in zip(self.jobs, self.paths, strict=True)]
+
+    def _draw_here(self, k: int) -> None:
+        _, title, draw, args = self.jobs[k]
+        draw(self.result, *args, self.paths[k], title)
+
+    def finish(self) -> list[tuple[str, str]]:
+        """Draw what no worker has started, wait for the rest; ``[(file name, title)]`` in report order."""
+        order = range(len(self.jobs)) if self.pool is None else reversed(range(len(self.jobs)))
+        for k in order:
+            future = self.futures[k]
+            if future is None or future.cancel():
+                self._draw_here(k)
+        for k, future in enumerate(self.futures):
+            if future is None or future.cancelled():
+                continue
+            try:
+                future.result()
+            except BrokenProcessPool:  # the pool died (could not start): draw it here
+                self._draw_here(k)
+        self.close()
+        return [(path.name, title) for path, (_, title, *_) in zip(self.paths, self.jobs, strict=True)]
+
+    def close(self) -> None:
+        """Stop the pool: queued figures are dropped, running ones finish (idempotent)."""
+        if self.pool is not None:
+            self.pool.shutdown(wait=True, cancel_futures=True)
+            self.pool = None
+        if self._result_file is not None:
+            Path(self._result_file).unlink(missing_ok=True)
+            self._result_file = None
+
+    def __enter__(self) -> FigureRun:
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.close()
+
+
+def all_figures(result, out: Path, *, workers: int = 0) -> list[tuple[str, str]]:
+    """Write every figure the simulated controllers allow (:func:`figure_jobs`); ``[(file name, title)]``.
+
+    Lines are thinned to :data:`MAX_POINTS` samples (:func:`thinned`). ``workers > 0`` draws
+    on that many spawned processes as well as this one (:class:`FigureRun`; call it under
+    ``if __name__ == "__main__":`` in a script, as spawning re-imports the main module);
+    the files are the same either way. File names built from robot names are confined to
+    ``out`` (:func:`flatsim.io.confined`).
+    """
+    with FigureRun(result, out, workers) as run:
+        return run.finish()
 
 
 def torque_figure(metrics: dict, path: Path) -> bool:

@@ -26,7 +26,8 @@ if TYPE_CHECKING:
     from flatsim.scenarios import Scenario
     from flatsim.simulate import Result
 
-__all__ = ["RUNAWAY", "UNITS", "Saved", "check", "check_names", "divergence", "save", "save_timeseries", "worst_robots"]
+__all__ = ["RUNAWAY", "UNITS", "Saved", "check", "check_names", "divergence", "save", "save_timeseries",
+           "timeseries_arrays", "worst_robots"]
 
 #: units of the quantities in ``metrics.json`` (stored there as ``metrics["units"]``); keys are
 #: the last path component, or ``table.key`` where a name alone would be ambiguous
@@ -54,6 +55,7 @@ class Saved:
     directory: Path
     files: list[str] = field(default_factory=list)
     figures: list[tuple[str, str]] = field(default_factory=list)
+    timings: dict[str, float] = field(default_factory=dict)
 
 
 #: a position (m) or speed (m/s) beyond this is a runaway run (an implementation choice: far beyond any
@@ -104,11 +106,13 @@ def check(result: Result) -> None:
         raise ValueError(f"result: {line}; nothing written")
 
 
-def save_timeseries(result: Result, path: Path) -> None:
-    """Compact time series: one ``.npz`` (float32 beyond 50 robots), written atomically.
+def timeseries_arrays(result: Result) -> dict[str, Any]:
+    """The members of ``timeseries.npz`` (:func:`save_timeseries`) as a dict of arrays.
 
-    Members ``time``, ``controllers``, ``primary``, ``robots``, ``scenario``, ``plan`` and
-    ``<controller>/<robot>/{state, reference, inputs}``; names are checked by :func:`check`.
+    ``time``, ``controllers``, ``primary``, ``robots``, ``scenario``, ``plan`` and
+    ``<controller>/<robot>/{state, reference, inputs}`` (float32 beyond 50 robots); what
+    :func:`flatsim.animate.write_animation` reads, so the animation written by :func:`save`
+    is the one ``flatsim animate`` makes of the saved folder.
     """
     sc = result.scenario
     dtype = np.float32 if len(result.states[result.primary]) > 50 else np.float64
@@ -121,7 +125,18 @@ def save_timeseries(result: Result, path: Path) -> None:
             arrays[f"{variant}/{robot}/state"] = st.astype(dtype)
             arrays[f"{variant}/{robot}/reference"] = result.references[variant][robot].astype(dtype)
             arrays[f"{variant}/{robot}/inputs"] = result.inputs[variant][robot].astype(dtype)
-    write_atomic(path, lambda p: np.savez_compressed(p, **arrays))
+    return arrays
+
+
+def save_timeseries(result: Result, path: Path, arrays: dict[str, Any] | None = None) -> None:
+    """Time series in one ``.npz`` (float32 beyond 50 robots), written atomically.
+
+    Members: :func:`timeseries_arrays` (or ``arrays``, if already built); names are checked
+    by :func:`check`. Stored uncompressed (``numpy.savez``): simulated float64 trajectories
+    deflate by about 12 % only, and deflating them took 1-2 s of a thesis run.
+    """
+    members = timeseries_arrays(result) if arrays is None else arrays
+    write_atomic(path, lambda p: np.savez(p, **members))
 
 
 def worst_robots(metrics: dict[str, Any], controller: str, count: int = WORST_SHOWN) -> list[str]:
@@ -146,7 +161,7 @@ def worst_robots(metrics: dict[str, Any], controller: str, count: int = WORST_SH
 
 def save(result: Result, directory: str | Path, *, figures: bool = True, animation: bool = False,
          notes: Sequence[str] = (), compare: Sequence[tuple[str, dict[str, Any]]] = (),
-         flag: str = "directory") -> Saved:
+         flag: str = "directory", timeseries: bool = True, workers: int = 0) -> Saved:
     """Write a simulated scenario into ``directory``, replacing it as a whole.
 
     Parameters
@@ -159,7 +174,7 @@ def save(result: Result, directory: str | Path, *, figures: bool = True, animati
     figures : bool
         Draw the figures (:func:`flatsim.plots.all_figures`).
     animation : bool
-        Also write ``formation.gif`` (:func:`flatsim.animate.animate`).
+        Also write ``formation.gif`` (:func:`flatsim.animate.write_animation`).
     notes : sequence of str
         Lines of REPORT.md's Notes section.
     compare : sequence of (str, dict)
@@ -167,11 +182,18 @@ def save(result: Result, directory: str | Path, *, figures: bool = True, animati
         relative to ``directory``) shown side by side in REPORT.md.
     flag : str
         The name of ``directory`` in error messages (the CLI passes ``--out``).
+    timeseries : bool
+        Write ``timeseries.npz`` (``flatsim simulate --quick`` does not: metrics and report only).
+    workers : int
+        Figure worker processes (:class:`flatsim.plots.FigureRun`), started first so that they
+        draw while this process writes the time series and the animation; 0 draws every
+        figure here. From a script, call with ``workers > 0`` under ``if __name__ == "__main__":``.
 
     Returns
     -------
     Saved
-        The directory and the names of the files written.
+        The directory, the names of the files written and the seconds each part took
+        (``timings``: ``figures``, ``timeseries``, ``animation``, ``report``).
 
     Raises
     ------
@@ -179,30 +201,49 @@ def save(result: Result, directory: str | Path, *, figures: bool = True, animati
         Unsafe names, a diverged result, an unusable directory or one locked by another run;
         nothing is written.
     """
+    import time
+
     from flatsim import report
 
     check(result)
     metrics = dict(result.metrics)
     metrics["units"] = UNITS
     saved = Saved(Path(directory))
+    clock = time.perf_counter
     with staged_directory(directory, flag) as stage:
         saved.directory = stage.parent / Path(directory).resolve().name
+        start = clock()
+        run = None
         if figures:
-            from flatsim import plots
+            from flatsim.plots import FigureRun
 
-            saved.figures = plots.all_figures(result, stage)
+            run = FigureRun(result, stage, workers)  # workers start drawing now
+        try:
+            lines = list(notes)
+            arrays = timeseries_arrays(result) if timeseries or animation else None
+            if timeseries:
+                save_timeseries(result, stage / "timeseries.npz", arrays)
+                saved.timings["timeseries"] = clock() - start
+            if animation:
+                from flatsim.animate import write_animation
+
+                begin = clock()
+                write_animation(arrays or {}, stage / "formation.gif")
+                saved.timings["animation"] = clock() - begin
+                lines.append("Animation: [formation.gif](formation.gif).")
+            if run is not None:
+                saved.figures = run.finish()  # with the workers: whatever they have not started
+                saved.timings["figures"] = clock() - start  # wall time from the pool's start
+        finally:
+            if run is not None:
+                run.close()
+        begin = clock()
         write_json(stage / "metrics.json", metrics)
-        save_timeseries(result, stage / "timeseries.npz")
-        lines = list(notes)
-        if animation:
-            from flatsim.animate import animate
-
-            animate(stage, stage / "formation.gif")
-            lines.append("Animation: [formation.gif](formation.gif).")
         text = report.render(result, saved.figures, lines)
         if compare:
             text += "\n" + report.comparison([(".", result.metrics), *compare], stage,
-                                             title="## Side by side: {names}")
+                                             title="## Side by side: {names}", figures=figures)
         write_text(stage / "REPORT.md", text)
+        saved.timings["report"] = clock() - begin
         saved.files = sorted(p.name for p in stage.iterdir())
     return saved
