@@ -377,7 +377,7 @@ def default_workers() -> int:
 #: figure worker processes at most (a worker costs an interpreter start and a Matplotlib import)
 MAX_WORKERS = 4
 #: fewer figures than this are drawn in process (a worker's start costs about as much as a few figures)
-MIN_PARALLEL = 4
+MIN_PARALLEL = 8
 
 _WORKER_RESULT = None
 
@@ -407,24 +407,31 @@ def _draw_in_worker(draw: Callable[..., None], args: tuple, path: str, title: st
 class FigureRun:
     """The figures of a result being drawn: on worker processes while the caller does other work.
 
-    ``FigureRun(result, out, workers)`` queues every figure of :func:`figure_jobs` on
-    ``workers`` spawned processes (0: none, nothing starts until :meth:`finish`);
-    :meth:`finish` draws in this process every figure no worker has started yet, last
-    first, waits for the others and returns ``[(file name, title)]`` in report order. A pool
-    that cannot start (for instance a ``__main__`` that spawning cannot re-import) falls
-    back to drawing here. Figures are written atomically (:func:`flatsim.io.write_atomic`)
-    into ``out``; use it as a context manager so an error stops the pool before ``out``
-    goes away.
+    ``FigureRun(result, out, workers)`` starts ``workers`` spawned processes (0: none, nothing
+    is drawn until :meth:`finish`) and hands them the figures of :func:`figure_jobs` from the
+    front, one more each time one is done; :meth:`finish` draws in this process the figures
+    no worker has taken, from the back, waits for the others and returns
+    ``[(file name, title)]`` in report order. Nothing is ever cancelled, so nothing races with
+    the pool's own bookkeeping. A pool that cannot start or dies (for instance on a
+    ``__main__`` that spawning cannot re-import) falls back to drawing here; an error in a
+    figure is raised as in a serial run. Figures are written atomically
+    (:func:`flatsim.io.write_atomic`) into ``out``; use it as a context manager so an error
+    stops the pool before ``out`` goes away.
     """
 
     def __init__(self, result, out: Path, workers: int = 0) -> None:
+        import threading
+        from collections import deque
+
         out = Path(out)
         self.result = thinned(result)
         self.jobs = figure_jobs(self.result)
         self.paths = [confined(out, name) for name, *_ in self.jobs]
-        self.futures: list[Future | None] = [None] * len(self.jobs)
+        self.futures: dict[int, Future] = {}
         self.pool: ProcessPoolExecutor | None = None
         self._result_file: str | None = None
+        self._todo = deque(range(len(self.jobs)))
+        self._lock = threading.Lock()
         if workers > 0 and len(self.jobs) >= MIN_PARALLEL:
             import multiprocessing
             import pickle
@@ -434,37 +441,58 @@ class FigureRun:
             with os.fdopen(fd, "wb") as f:
                 pickle.dump(self.result, f, protocol=pickle.HIGHEST_PROTOCOL)
             rc = {k: v for k, v in matplotlib.rcParams.items() if k != "backend"}
-            self.pool = ProcessPoolExecutor(min(workers, len(self.jobs)), multiprocessing.get_context("spawn"),
-                                            initializer=_start_worker, initargs=(self._result_file, rc))
-            self.futures = [self.pool.submit(_draw_in_worker, draw, args, str(path), title)
-                            for (_, title, draw, args), path in zip(self.jobs, self.paths, strict=True)]
+            n = min(workers, len(self.jobs))
+            self.pool = ProcessPoolExecutor(n, multiprocessing.get_context("spawn"), initializer=_start_worker,
+                                            initargs=(self._result_file, rc))
+            for _ in range(n + 1):  # one queued behind the running ones, so no worker waits for the next
+                self._feed()
+
+    def _feed(self, done: Future | None = None) -> None:
+        """Hand the front figure to the pool (a worker's done callback, or the start)."""
+        with self._lock:
+            if self.pool is None or not self._todo or (done is not None and done.exception() is not None):
+                return
+            k = self._todo.popleft()
+            _, title, draw, args = self.jobs[k]
+            try:
+                future = self.pool.submit(_draw_in_worker, draw, args, str(self.paths[k]), title)
+            except (BrokenProcessPool, RuntimeError):  # broken, or shut down: this process draws it
+                self._todo.appendleft(k)
+                return
+            self.futures[k] = future
+        future.add_done_callback(self._feed)
+
+    def _take_back(self) -> int | None:
+        with self._lock:
+            return self._todo.pop() if self._todo else None
 
     def _draw_here(self, k: int) -> None:
         _, title, draw, args = self.jobs[k]
         draw(self.result, *args, self.paths[k], title)
 
     def finish(self) -> list[tuple[str, str]]:
-        """Draw what no worker has started, wait for the rest; ``[(file name, title)]`` in report order."""
-        order = range(len(self.jobs)) if self.pool is None else reversed(range(len(self.jobs)))
-        for k in order:
-            future = self.futures[k]
-            if future is None or future.cancel():
-                self._draw_here(k)
-        for k, future in enumerate(self.futures):
-            if future is None or future.cancelled():
-                continue
+        """Draw what no worker has taken, wait for the rest; ``[(file name, title)]`` in report order."""
+        if self.pool is None:  # in process: in report order
+            while self._todo:
+                self._draw_here(self._todo.popleft())
+        while (k := self._take_back()) is not None:
+            self._draw_here(k)
+        for k, future in sorted(self.futures.items()):
             try:
                 future.result()
             except BrokenProcessPool:  # the pool died (could not start): draw it here
                 self._draw_here(k)
+            while (j := self._take_back()) is not None:  # left by a worker that broke meanwhile
+                self._draw_here(j)
         self.close()
         return [(path.name, title) for path, (_, title, *_) in zip(self.paths, self.jobs, strict=True)]
 
     def close(self) -> None:
-        """Stop the pool: queued figures are dropped, running ones finish (idempotent)."""
-        if self.pool is not None:
-            self.pool.shutdown(wait=True, cancel_futures=True)
-            self.pool = None
+        """Stop the pool: no more figures are handed out, running ones finish (idempotent)."""
+        with self._lock:
+            pool, self.pool = self.pool, None
+        if pool is not None:
+            pool.shutdown(wait=True)
         if self._result_file is not None:
             Path(self._result_file).unlink(missing_ok=True)
             self._result_file = None
