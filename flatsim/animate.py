@@ -210,7 +210,7 @@ def write_animation(data: dict, out: Path, controller: str | None = None, frames
     else:
         raise ValueError(f"--out: expected a .gif or .mp4 file name, got {out.name!r}")
     if fps is not None and not fps > 0:
-        raise ValueError(f"--fps: a positive frame rate, got {fps}")
+        raise ValueError(f"fps: a positive frame rate, got {fps}")
     images, rate = render_frames(data, controller, frames, FPS if fps is None else fps)
     write_atomic(out, lambda p: writer(images, rate, p))
     return out

@@ -387,17 +387,28 @@ def _start_worker(result_file: str, rc: dict) -> None:
 
     The result comes through a private temporary file, not the process's start arguments:
     a start message beyond a pipe's buffer would block the parent until the worker had
-    imported Matplotlib.
+    imported Matplotlib. A worker whose parent dies exits at once (an idle worker of a killed
+    parent would otherwise wait forever for its next figure).
     """
+    import multiprocessing
     import pickle
     import signal
+    import threading
 
     global _WORKER_RESULT
     signal.signal(signal.SIGINT, signal.SIG_IGN)  # the parent handles Ctrl-C and shuts the pool down
+    parent = multiprocessing.parent_process()
+    if parent is not None:  # a parent killed (SIGKILL) cannot shut the pool down: go with it
+        threading.Thread(target=_exit_with, args=(parent,), daemon=True).start()
     plt.switch_backend("Agg")
     matplotlib.rcParams.update(rc)
     with open(result_file, "rb") as f:
         _WORKER_RESULT = pickle.load(f)  # noqa: S301 -- our own file, mode 0600, written just before
+
+
+def _exit_with(parent) -> None:
+    parent.join()  # returns when the parent process has ended
+    os._exit(1)
 
 
 def _draw_in_worker(draw: Callable[..., None], args: tuple, path: str, title: str) -> None:
@@ -437,7 +448,9 @@ class FigureRun:
             import pickle
             import tempfile
 
-            fd, self._result_file = tempfile.mkstemp(prefix="flatsim-figures-", suffix=".pickle")
+            # beside the figures: in a staging folder (flatsim.io.staged_directory), a killed run's copy goes with it
+            out.mkdir(parents=True, exist_ok=True)
+            fd, self._result_file = tempfile.mkstemp(dir=out, prefix=".figures-", suffix=".pickle")
             with os.fdopen(fd, "wb") as f:
                 pickle.dump(self.result, f, protocol=pickle.HIGHEST_PROTOCOL)
             rc = {k: v for k, v in matplotlib.rcParams.items() if k != "backend"}

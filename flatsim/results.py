@@ -192,8 +192,9 @@ def save(result: Result, directory: str | Path, *, figures: bool = True, animati
     Returns
     -------
     Saved
-        The directory, the names of the files written and the seconds each part took
-        (``timings``: ``figures``, ``timeseries``, ``animation``, ``report``).
+        The directory, the names of the files written and the wall seconds of each part
+        (``timings``: ``timeseries``, ``animation``, ``report``, and ``figures`` from the start
+        of the save to the last figure, as the workers draw while the rest is written).
 
     Raises
     ------
