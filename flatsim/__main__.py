@@ -216,8 +216,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--quick", action="store_true",
                    help="metrics.json and REPORT.md only: no figures, no formation.gif, no timeseries.npz")
     p.add_argument("--workers", type=int, default=None, metavar="N",
-                   help="figure worker processes besides this one (0: draw here; default: one per core beyond "
-                        "the first)")
+                   help="figure worker processes besides this one (0: draw here; default: one per idle core "
+                        "beyond the first, by the load average)")
     p.add_argument("--compare", nargs="*", default=[], metavar="DIR",
                    help="result folders to show side by side in REPORT.md")
     p.set_defaults(func=_simulate)

@@ -366,12 +366,22 @@ def figure_jobs(result) -> list[FigureJob]:
 
 
 def default_workers() -> int:
-    """Figure worker processes worth starting: one per usable core beyond the first (0 on one core)."""
+    """Figure worker processes worth starting now: one per idle core beyond the first (0 on a busy machine).
+
+    A worker costs an interpreter start and a Matplotlib import (about 2 s of CPU) and only
+    pays when it has a core to itself: on this project's 2-core machine at load 6-7 the thesis
+    run took 21-23 s with no worker against 27-34 s with one. Idle cores are the usable cores
+    minus the 1-minute load average.
+    """
     try:
         cores = len(os.sched_getaffinity(0))
     except AttributeError:  # not on Linux
         cores = os.cpu_count() or 1
-    return max(0, min(cores - 1, MAX_WORKERS))
+    try:
+        idle = cores - os.getloadavg()[0]
+    except (AttributeError, OSError):  # no load average on this platform
+        idle = float(cores)
+    return max(0, min(cores - 1, int(idle), MAX_WORKERS))
 
 
 #: figure worker processes at most (a worker costs an interpreter start and a Matplotlib import)

@@ -223,8 +223,9 @@ def save(result: Result, directory: str | Path, *, figures: bool = True, animati
             lines = list(notes)
             arrays = timeseries_arrays(result) if timeseries or animation else None
             if timeseries:
+                begin = clock()
                 save_timeseries(result, stage / "timeseries.npz", arrays)
-                saved.timings["timeseries"] = clock() - start
+                saved.timings["timeseries"] = clock() - begin
             if animation:
                 from flatsim.animate import write_animation
 

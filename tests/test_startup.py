@@ -206,3 +206,15 @@ def test_gif_frames_decode_to_the_rendered_frames(tmp_path):
         assert np.abs(decoded - rendered).max() <= 64
         assert np.mean(np.abs(decoded - rendered).sum(axis=-1) > 24) < 0.01
     assert not np.array_equal(np.asarray(images[0]), np.asarray(images[-1]))
+
+
+def test_default_workers_counts_idle_cores_beyond_the_first(monkeypatch):
+    import os
+
+    monkeypatch.setattr(os, "sched_getaffinity", lambda pid: {0, 1, 2, 3}, raising=False)
+    for load, expected in [(0.0, 3), (0.5, 3), (1.5, 2), (3.2, 0), (9.0, 0)]:
+        monkeypatch.setattr(os, "getloadavg", lambda load=load: (load, load, load))
+        assert plots.default_workers() == expected, load
+    monkeypatch.setattr(os, "sched_getaffinity", lambda pid: {0}, raising=False)
+    monkeypatch.setattr(os, "getloadavg", lambda: (0.0, 0.0, 0.0))
+    assert plots.default_workers() == 0  # one core: nothing to gain
