@@ -68,6 +68,7 @@ def _check_scenario_arg(text: str) -> str:
 def _simulate(args: argparse.Namespace) -> int:
     from flatsim import io, metrics, postprocess, report, results, scenarios, simulate
 
+    workers = _workers(args.workers)  # checked, and the load read, before the run
     sc = scenarios.load(_check_scenario_arg(args.scenario))
     results.check_names(sc)
     args.out = args.out or f"results/{sc.name}"  # a checked name: a safe path component
@@ -95,7 +96,7 @@ def _simulate(args: argparse.Namespace) -> int:
         quick = args.quick
         saved = results.save(result, out, figures=not (quick or args.no_figures),
                              animation=not (quick or args.no_animation), timeseries=not quick, notes=notes,
-                             compare=others, flag="--out", workers=_workers(args.workers))
+                             compare=others, flag="--out", workers=workers)
     for w in notices:
         print(w, file=sys.stderr)
     n_robots = len(result.metrics["controllers"].get(result.primary, {}))

@@ -131,15 +131,19 @@ def test_help_documents_quick_and_workers(capsys):
 
 @pytest.mark.parametrize("argv, flag", [(["simulate", "--workers", "-1"], "--workers"),
                                         (["animate", "RES", "--frames", "1"], "--frames")])
-def test_bad_counts_exit_2_naming_the_flag(tmp_path, capsys, argv, flag):
+def test_bad_counts_exit_2_naming_the_flag(tmp_path, capsys, monkeypatch, argv, flag):
     if argv[0] == "simulate":
         argv = [*argv, "--scenario", str(_short(tmp_path)), "--out", str(tmp_path / "o"), "--backend", "numpy"]
     else:
         res = tmp_path / "res"
         results.save(simulate.run(scenarios.load(str(_short(tmp_path))), backend="numpy"), res, figures=False)
         argv = [argv[0], str(res), *argv[2:]]
+    runs = []
+    monkeypatch.setattr(simulate, "run", lambda *a, **k: runs.append(a) or pytest.fail("simulated"))
     assert main(argv) == 2
-    err = capsys.readouterr().err.strip().splitlines()
+    assert runs == []  # refused before simulating
+    captured = capsys.readouterr()
+    err = captured.err.strip().splitlines()
     assert len(err) == 1 and err[0].startswith(f"error: {flag}: ")
     assert not (tmp_path / "o").exists()
 
