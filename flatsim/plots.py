@@ -1,8 +1,10 @@
 """Figures of the dissertation (Figures 10-33) and an overview of the formation.
 
-Each function draws one PNG; :func:`all_figures` writes every figure the simulated
-controllers allow and returns ``[(file name, title)]`` for the report;
-:func:`torque_figure` draws the post-step's torque-plant runs from a ``metrics`` mapping.
+Each function draws one PNG; :func:`figure_jobs` lists every figure the simulated
+controllers allow (a new figure is registered there), :func:`all_figures` writes them and
+returns ``[(file name, title)]`` for the report, in this process or also on spawned worker
+processes (:class:`FigureRun`, the same bytes either way); :func:`torque_figure` draws the
+post-step's torque-plant runs from a ``metrics`` mapping.
 """
 
 from __future__ import annotations
