@@ -12,10 +12,15 @@ from concurrent.futures import ProcessPoolExecutor
 from pathlib import Path
 
 from derive.catalog import specs
-from derive.document import equations_markdown, numbers_by_function
+from derive.document import equations_markdown, numbered, numbers_by_function
 from derive.emit import HEADER, casadi_module, manifest, numpy_module
 from derive.errata.collect import errata_files
 from derive.flatness import flat_to_state
+from derive.models import specs as model_specs
+from derive.models.codegen import casadi_text, numpy_text
+from derive.models.codegen import catalog as model_catalog
+from derive.models.codegen import markdown as model_markdown
+from derive.models.pipeline import derive as derive_model
 
 ROOT = Path(__file__).resolve().parent.parent
 MANIFEST = "MANIFEST.json"
@@ -30,14 +35,27 @@ INIT = (
 
 
 def model_files() -> dict[str, str]:
-    """The model: NumPy and CasADi modules and ``EQUATIONS.md``, from one catalog."""
+    """The model: NumPy and CasADi modules and ``EQUATIONS.md``, from one catalog; then every
+    platform spec of :mod:`derive.models` (proved, else :class:`~derive.models.pipeline.SpecError`):
+    ``<name>_numpy.py``, ``<name>_casadi.py`` and its section appended to ``EQUATIONS.md``."""
     catalog = specs()
     numbers = numbers_by_function()
-    return {
+    files = {
         "numpy_model.py": numpy_module(catalog, numbers),
         "casadi_model.py": casadi_module(catalog, numbers),
-        "EQUATIONS.md": equations_markdown(catalog),
     }
+    equations = equations_markdown(catalog)
+    first = len(numbered()) + 1
+    for spec in model_specs():
+        derived = derive_model(spec)
+        maps = model_catalog(derived)
+        section, model_numbers = model_markdown(derived, maps, first)
+        first += sum(len(n) for n in model_numbers.values())
+        equations += "\n" + section
+        files[f"{spec.name}_numpy.py"] = numpy_text(derived, maps, model_numbers)
+        files[f"{spec.name}_casadi.py"] = casadi_text(derived, maps, model_numbers)
+    files["EQUATIONS.md"] = equations
+    return files
 
 
 def render(workers: int = 2) -> dict[str, str]:

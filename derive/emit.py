@@ -41,7 +41,7 @@ class _Printer(PythonCodePrinter):
         return super()._module_format(fqn, register)
 
 
-NUMPY_PRINTER = _Printer("np", {"atan2": "arctan2", "fabs": "abs"})
+NUMPY_PRINTER = _Printer("np", {"atan2": "arctan2", "atan": "arctan", "fabs": "abs"})
 CASADI_PRINTER = _Printer("ca", {"fabs": "fabs"})
 
 
@@ -232,14 +232,8 @@ def casadi_function(spec: Spec, numbers: tuple[int, ...] = ()) -> str:
     return "\n".join(lines) + "\n"
 
 
-NUMPY_PRELUDE = '''"""Robot model and flatness maps, as NumPy functions over leading batch axes.
-
-Every function takes arrays whose last axis (or last two axes, for flat-output jets) holds
-one robot's quantities and broadcasts over any leading axes. Model parameters are the
-last argument, ``params = [m, I, b, d, r]`` with shape ``(..., 5)``.
-"""
-
-import numpy as np
+#: the helpers every emitted NumPy module defines after its docstring
+NUMPY_HELPERS = '''import numpy as np
 
 
 def _vec(items):
@@ -254,6 +248,17 @@ def _rows(rows):
 
 '''
 
+NUMPY_PRELUDE = '''"""Robot model and flatness maps, as NumPy functions over leading batch axes.
+
+Every function takes arrays whose last axis (or last two axes, for flat-output jets) holds
+one robot's quantities and broadcasts over any leading axes. Model parameters are the
+last argument, ``params = [m, I, b, d, r]`` with shape ``(..., 5)``.
+"""
+
+''' + NUMPY_HELPERS
+
+CASADI_IMPORT = "import casadi as ca\n"
+
 CASADI_PRELUDE = '''"""Robot model and flatness maps as CasADi SX Functions, one robot per call.
 
 ``functions()`` returns ``{name: casadi.Function}`` with the same names, inputs and outputs
@@ -261,8 +266,7 @@ as the NumPy module (column vectors; jets as ``k x 2`` matrices; parameters last
 ``[m, I, b, d, r]``). Building needs only CasADi.
 """
 
-import casadi as ca
-'''
+''' + CASADI_IMPORT
 
 
 def numpy_module(specs: list[Spec], numbers: dict[str, tuple[int, ...]] | None = None) -> str:
