@@ -134,6 +134,12 @@ def derive(spec: ModelSpec) -> Derived:
     if xs.shape[0] != x.shape[0] or us.shape[0] != u.shape[0]:
         raise SpecError(f"model {spec.name}: flat_state has {xs.shape[0]} entries for {x.shape[0]} states, "
                         f"flat_input {us.shape[0]} for {u.shape[0]} inputs")
+    allowed = {s for k in range(K + 1) for s in F[k]} | set(consts)
+    for e in [*xs, *us]:
+        extra = e.free_symbols - allowed
+        if extra:
+            raise SpecError(f"model {spec.name}: flat parametrisation uses {sorted(map(str, extra))} "
+                            f"beyond the flat jet rows 0..{K} and the parameters")
     on_flat = dict(zip([*x, *u], [*xs, *us], strict=True))
     fx = f.subs(on_flat, simultaneous=True)
     dxs = d_dt(xs, FLAT_JET, consts)
@@ -142,12 +148,6 @@ def derive(spec: ModelSpec) -> Derived:
         _check(spec, f"{kind} d/dt {s} - f_{s}", [dxs[i] - fx[i]])
     h = sp.Matrix(spec.flat_output)
     _check(spec, "output residual h(x(F)) - F", h.subs(on_flat, simultaneous=True) - sp.Matrix(F[0]))
-    allowed = {s for k in range(K + 1) for s in F[k]} | set(consts)
-    for e in [*xs, *us]:
-        extra = e.free_symbols - allowed
-        if extra:
-            raise SpecError(f"model {spec.name}: flat parametrisation uses {sorted(map(str, extra))} "
-                            f"beyond the flat jet rows 0..{K} and the parameters")
     # tracking: the extended system and the flat output's derivatives along it
     xi = sp.Matrix(spec.tracking_state)
     mu = sp.Matrix(spec.tracking_inputs)
