@@ -168,7 +168,8 @@ def derive(spec: ModelSpec) -> Derived:
     r = len(derivs)
     gain = gain.applyfunc(_tidy)
     drift = nxt.T.subs({m_: 0 for m_ in mu}).applyfunc(_tidy)
-    if any(not _zero(e) for e in nxt.T - drift - gain * mu) or not _nonzero(gain.det()):
+    # affine in mu exactly when the gain d F^(r) / d mu is free of mu; then F^(r) = drift + gain mu
+    if gain.free_symbols & set(mu) or not _nonzero(gain.det()):
         raise SpecError(f"model {spec.name}: F^({r}) is not affine in the tracking inputs with an invertible gain")
     jet = sp.Matrix.vstack(*derivs)
     if xi.shape[0] != 2 * r:
