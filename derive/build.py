@@ -17,7 +17,7 @@ from derive.emit import HEADER, casadi_module, manifest, numpy_module
 from derive.errata.collect import errata_files
 from derive.flatness import flat_to_state
 from derive.models import specs as model_specs
-from derive.models.codegen import casadi_text, numpy_text
+from derive.models.codegen import MODEL_MAPS, casadi_text, numpy_text
 from derive.models.codegen import catalog as model_catalog
 from derive.models.codegen import markdown as model_markdown
 from derive.models.pipeline import derive as derive_model
@@ -34,10 +34,33 @@ INIT = (
 )
 
 
-def model_files() -> dict[str, str]:
+def platform_files(name: str, first: int) -> tuple[dict[str, str], str]:
+    """One platform spec of :mod:`derive.models`, derived and proved (else
+    :class:`~derive.models.pipeline.SpecError`): ``<name>_numpy.py``, ``<name>_casadi.py`` and its
+    ``EQUATIONS.md`` section numbered from ``(G first)``."""
+    spec = next(s for s in model_specs() if s.name == name)
+    derived = derive_model(spec)
+    maps = model_catalog(derived)
+    section, model_numbers = model_markdown(derived, maps, first)
+    files = {f"{name}_numpy.py": numpy_text(derived, maps, model_numbers),
+             f"{name}_casadi.py": casadi_text(derived, maps, model_numbers)}
+    return files, section
+
+
+#: platforms derived in a worker process when ``render`` runs in parallel (the slowest one)
+OFFLOADED = ("trailer",)
+
+
+def model_files(pool: ProcessPoolExecutor | None = None) -> dict[str, str]:
     """The model: NumPy and CasADi modules and ``EQUATIONS.md``, from one catalog; then every
-    platform spec of :mod:`derive.models` (proved, else :class:`~derive.models.pipeline.SpecError`):
-    ``<name>_numpy.py``, ``<name>_casadi.py`` and its section appended to ``EQUATIONS.md``."""
+    platform of :mod:`derive.models` (:func:`platform_files`, those in :data:`OFFLOADED` in
+    ``pool`` if given), its section appended to ``EQUATIONS.md`` in name order."""
+    firsts, first = {}, len(numbered()) + 1
+    for spec in model_specs():  # each platform displays one formula per output of its maps
+        firsts[spec.name] = first
+        first += len(MODEL_MAPS) + bool(spec.limits)
+    futures = {name: pool.submit(platform_files, name, firsts[name]) for name in firsts
+               if pool is not None and name in OFFLOADED}
     catalog = specs()
     numbers = numbers_by_function()
     files = {
@@ -45,15 +68,10 @@ def model_files() -> dict[str, str]:
         "casadi_model.py": casadi_module(catalog, numbers),
     }
     equations = equations_markdown(catalog)
-    first = len(numbered()) + 1
-    for spec in model_specs():
-        derived = derive_model(spec)
-        maps = model_catalog(derived)
-        section, model_numbers = model_markdown(derived, maps, first)
-        first += sum(len(n) for n in model_numbers.values())
+    for name in firsts:
+        platform, section = futures[name].result() if name in futures else platform_files(name, firsts[name])
+        files.update(platform)
         equations += "\n" + section
-        files[f"{spec.name}_numpy.py"] = numpy_text(derived, maps, model_numbers)
-        files[f"{spec.name}_casadi.py"] = casadi_text(derived, maps, model_numbers)
     files["EQUATIONS.md"] = equations
     return files
 
@@ -65,14 +83,15 @@ def render(workers: int = 2) -> dict[str, str]:
     independent; with ``workers > 1`` (and more than one CPU) the shared part is derived
     once and the errata are rendered in a second process (forked with the derivation's
     caches where the platform forks) while this one renders the model, which cuts the wall
-    time of ``make derive`` by a third. Each part is a pure function of ``derive/``, so the
-    output is the same either way.
+    time of ``make derive`` by a third; the slowest platform spec (:data:`OFFLOADED`) is
+    derived in a second worker. Each part is a pure function of ``derive/``, so the output is
+    the same either way.
     """
     if workers > 1 and (os.cpu_count() or 1) > 1:
         flat_to_state()  # the shared, most expensive derivation: once, before forking
-        with ProcessPoolExecutor(max_workers=1) as pool:
+        with ProcessPoolExecutor(max_workers=2) as pool:
             errata = pool.submit(errata_files)
-            parts = {**model_files(), **errata.result()}
+            parts = {**model_files(pool), **errata.result()}
     else:
         parts = {**model_files(), **errata_files()}
     files = {"__init__.py": INIT, **parts}

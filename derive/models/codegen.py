@@ -21,6 +21,9 @@ from derive.models.pipeline import EPS, Derived, rows
 from derive.symbols import F
 
 JET_UNITS = ("m", "m/s", "m/s^2", "m/s^3", "m/s^4")
+#: the maps every platform has (each with one output), in order; ``limit_values`` follows if it has limits
+MODEL_MAPS = ("dynamics", "flat_to_state", "flat_to_input", "state_to_flat", "state_to_jet", "decouple",
+              "tracking_dynamics", "plant_input", "flat_to_tracking_state")
 
 
 def _units(d: Derived, symbols) -> str:
@@ -81,6 +84,7 @@ def catalog(d: Derived) -> list[Spec]:
              (Arg("flat", rows(r), _jet_doc(r)), params),
              (Out("tracking_state", sp.Matrix(s.tracking_from_flat), _units(d, s.tracking_state)),), s.branch),
     ]
+    assert tuple(m.name.removeprefix(f"{n}_") for m in out) == MODEL_MAPS
     if s.limits:
         out.append(Spec(f"{n}_limit_values", "Values of the limited quantities along a flat jet.",
                         "physical limits of this platform",
