@@ -29,6 +29,8 @@ from pathlib import Path
 from types import FrameType
 from typing import NoReturn
 
+from flatsim import export_c
+
 #: largest scenario file read (a scenario is a few kB; this stops ``/dev/zero`` and the like)
 MAX_SCENARIO_BYTES = 1 << 20
 
@@ -225,6 +227,7 @@ def build_parser() -> argparse.ArgumentParser:
     p = sub.add_parser("cache", help="the compiled C backend's cache", formatter_class=fmt)
     p.add_argument("action", choices=("info", "clear"), help="show the cache's location and size, or empty it")
     p.set_defaults(func=_cache)
+    export_c.register(sub, fmt)  # issue 16 item 4: `flatsim export-c` (flatsim/export_c.py)
     return parser
 
 

@@ -1,0 +1,368 @@
+"""Deployable C: ``flatsim export-c --model NAME --out DIR`` (issue 16, item 4).
+
+Writes self-contained C99 from CasADi's code generator (``casadi.CodeGenerator`` with
+``with_header=True``, ``casadi_real`` = ``double``, no ``main``): one ``NAME.c`` and its
+header ``NAME.h`` holding
+
+- every generated map of the model (``NAME_dynamics``, ``NAME_flat_to_state``, ...: the C
+  function names are the generated map names of :func:`model_functions`), and
+- ``NAME_tracking``, the closed-loop flatness tracking controller of one robot (measured
+  state, reference flat jet and gains in, commands out; :func:`tracking_function`),
+
+with ``example.c`` (one call of the controller, printing the commands) and a generated
+``README.md`` giving the calling convention. The code includes ``<math.h>`` only and links
+against libm only. ``DIR`` is replaced as a whole (a sibling temporary directory swapped in
+with :func:`flatsim.io.replace_directory`, under :func:`flatsim.io.output_lock`), so a reader
+sees the old export or the new one, never a mix.
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import re
+import shutil
+from collections.abc import Callable, Sequence
+from pathlib import Path
+from typing import TYPE_CHECKING, Any
+
+from flatsim import io
+
+if TYPE_CHECKING:
+    import casadi as ca
+
+#: files an export directory may hold (what :func:`export_c` writes); anything else is the user's
+EXPORT_FILES = re.compile(r"[A-Za-z0-9_]+\.(c|h)|README\.md")
+#: regularisation speed of ``1/v`` in the example call (m/s, the default ``control.epsilon``)
+EXAMPLE_EPSILON = 0.01
+
+
+def known_models() -> list[str]:
+    """The models that can be exported: :func:`flatsim.models.names` where it exists, else ``["diffdrive"]``."""
+    try:
+        from flatsim import models
+    except ImportError:
+        return ["diffdrive"]
+    return list(models.names())
+
+
+def _check_model(name: object) -> str:
+    known = known_models()
+    if not isinstance(name, str) or name not in known:
+        raise ValueError(f"--model: unknown {name!r}; known: {', '.join(known)}")
+    return name
+
+
+def _renamed(ca_mod: Any, name: str, f: ca.Function) -> ca.Function:
+    """``f`` as an SX Function called ``name`` (same inputs, outputs and their names)."""
+    sx = f.sx_in()
+    return ca_mod.Function(name, sx, f.call(sx), f.name_in(), f.name_out())
+
+
+def model_functions(model: str) -> dict[str, ca.Function]:
+    """``{C name: casadi.Function}`` of every generated map of ``model``, named ``"<model>_<map>"``.
+
+    From ``flatsim.models.get(model).casadi_functions()`` where that package exists; the
+    differential drive falls back to :func:`flatsim.model.casadi_functions` (eqs 20-24,
+    35-42, 27-30), each map renamed ``diffdrive_<map>``.
+
+    Raises
+    ------
+    ValueError
+        For an unknown model (one line naming ``--model`` and the known models).
+    """
+    import casadi as ca_mod
+
+    model = _check_model(model)
+    try:
+        from flatsim import models
+    except ImportError:
+        from flatsim import model as dd
+
+        return {f"diffdrive_{k}": _renamed(ca_mod, f"diffdrive_{k}", f) for k, f in dd.casadi_functions().items()}
+    funcs = models.get(model).casadi_functions()
+    return {f.name(): f for f in funcs.values()}
+
+
+def _diffdrive_tracking(ca_mod: Any) -> ca.Function:
+    """The flatness law of :func:`flatsim.control.flatness_law` (eqs 49-52 with the eq 38
+    inverse, as corrected there) for one robot, as an SX Function."""
+    from flatsim.backend import CasadiBackend
+    from flatsim.control import FLAT_GAINS, flatness_law
+
+    state = ca_mod.SX.sym("state", 4)
+    ref = ca_mod.SX.sym("ref", 3, 2)
+    gains = ca_mod.SX.sym("gains", len(FLAT_GAINS))
+    eps = ca_mod.SX.sym("epsilon", 1)
+    rows = [[ref[k, 0], ref[k, 1]] for k in range(3)] + [[ca_mod.SX(0), ca_mod.SX(0)]]  # F_ref''' feeds rates only
+    out = flatness_law(CasadiBackend(), [state[0], state[1], state[2]], state[3], rows,
+                       {g: gains[i] for i, g in enumerate(FLAT_GAINS)}, eps)
+    commands = ca_mod.vertcat(out.u_bar, out.omega)
+    return ca_mod.Function("diffdrive_tracking", [state, ref, gains, eps], [commands],
+                           ["state", "ref", "gains", "epsilon"], ["commands"])
+
+
+def _generic_tracking(ca_mod: Any, model: str, funcs: dict[str, ca.Function]) -> ca.Function:
+    """``inputs = decouple(state, w)`` with ``w = F_ref^(r) + sum_k K_k (F_ref^(k) - F^(k))``
+    (the gain structure of eqs 51-52 extended to relative degree ``r``), as an SX Function."""
+    from flatsim import models
+
+    m = models.get(model)
+    r = m.relative_degree
+    to_jet, decouple = funcs[f"{model}_state_to_jet"], funcs[f"{model}_decouple"]
+    state = ca_mod.SX.sym("state", len(m.state_names))
+    ref = ca_mod.SX.sym("ref", r + 1, 2)
+    gains = ca_mod.SX.sym("gains", 2 * r)
+    params = ca_mod.SX.sym("params", len(m.param_names))
+    jet = to_jet(state, params)
+    w = ca_mod.vertcat(*[ref[r, i] + sum(gains[i * r + k] * (ref[k, i] - jet[k, i]) for k in range(r))
+                         for i in range(2)])
+    return ca_mod.Function(f"{model}_tracking", [state, ref, gains, params], [decouple(state, w, params)],
+                           ["state", "ref", "gains", "params"], ["commands"])
+
+
+def tracking_function(model: str) -> ca.Function:
+    """``<model>_tracking``: the closed-loop flatness tracking controller of one robot.
+
+    - ``diffdrive``: ``(state[4] = [x, y, theta, v], ref[3x2] = F_ref, F_ref', F_ref'',
+      gains[4] = [rho0_x, rho1_x, rho0_y, rho1_y], epsilon[1]) -> commands[2] = [u_bar,
+      omega]``: :func:`flatsim.control.flatness_law` (eqs 49-52, the eq 38 inverse with
+      ``1/v`` regularised by ``epsilon``); ``u_bar`` is ``v'`` of the compensator (eq 37).
+    - other models: ``(state[n], ref[(r+1)x2] = F_ref..F_ref^(r), gains[2r] = [k0_x ..
+      k(r-1)_x, k0_y .. k(r-1)_y], params[p]) -> commands[m]`` through ``Model.decouple``
+      with ``w = F_ref^(r) + sum_k k_k (F_ref^(k) - F^(k))``, ``F^(k)`` from
+      ``Model.state_to_jet``: each flat coordinate's error obeys ``e^(r) + k_(r-1) e^(r-1)
+      + ... + k_0 e = 0`` (eqs 55-56 for ``r = 2``).
+    """
+    import casadi as ca_mod
+
+    model = _check_model(model)
+    if model == "diffdrive":
+        return _diffdrive_tracking(ca_mod)
+    return _generic_tracking(ca_mod, model, model_functions(model))
+
+
+def _shape(f: ca.Function, i: int, out: bool = False) -> str:
+    rows, cols = f.size_out(i) if out else f.size_in(i)
+    return f"{rows}" if cols == 1 else f"{rows}x{cols} (column-major: {rows} x-rows, then {rows} y-rows)"
+
+
+def _c_array(values: Sequence[float]) -> str:
+    return "{" + ", ".join(repr(float(v)) for v in values) + "}"
+
+
+def example_inputs(model: str, f: ca.Function) -> list[list[float]]:
+    """The inputs of the example call of ``<model>_tracking``, flattened column-major.
+
+    A robot 5 cm behind and 2 cm beside a reference that moves at 0.5 m/s along x with a
+    small lateral acceleration; gains of eqs 51-52 (section 4.4: poles -2 and -3 per axis)
+    or their extension ``(s + 2)(s + 3)...`` to relative degree ``r``; default parameters.
+    """
+    import numpy as np
+
+    n_ref = f.size_in(1)[0]
+    ref = np.zeros((n_ref, 2))
+    ref[0] = [0.05, 0.02]
+    ref[1] = [0.5, 0.0]
+    if n_ref > 2:
+        ref[2] = [0.0, 0.05]
+    r = n_ref - 1
+    poly = np.poly(-np.arange(2.0, 2.0 + r))[::-1][:r]  # k_0 .. k_(r-1) of prod (s + 2 + j)
+    gains = np.concatenate([poly, poly])
+    n_state = f.size_in(0)[0]
+    state = np.zeros(n_state)
+    state[3 if n_state > 3 else -1] = 0.5  # moving at the reference speed
+    last: list[float]
+    if model == "diffdrive":
+        last = [EXAMPLE_EPSILON]
+    else:
+        from flatsim import models
+
+        m = models.get(model)
+        last = [float(m.default_params[k]) for k in m.param_names]
+    return [list(state), list(ref.T.reshape(-1)), list(gains), last]
+
+
+def example_source(model: str, f: ca.Function) -> str:
+    """``example.c``: one call of ``<model>_tracking`` through the documented convention."""
+    name = f.name()
+    ins = example_inputs(model, f)
+    decl = "\n".join(f"  const casadi_real {f.name_in(i)}[{len(v)}] = {_c_array(v)};" for i, v in enumerate(ins))
+    args = ", ".join(f.name_in(i) for i in range(f.n_in()))
+    n_out = f.size_out(0)[0]
+    return f"""/* example.c: one call of {name} (written by `flatsim export-c`).
+ * cc -std=c99 -O2 example.c {model}.c -o example -lm && ./example */
+#include <stdio.h>
+#include "{model}.h"
+
+int main(void) {{
+{decl}
+  casadi_real commands[{n_out}];
+  const casadi_real* arg[{name}_SZ_ARG] = {{{args}}};
+  casadi_real* res[{name}_SZ_RES] = {{commands}};
+  casadi_int iw[{name}_SZ_IW + 1]; /* + 1: C has no arrays of size 0 */
+  casadi_real w[{name}_SZ_W + 1];
+  int mem = {name}_checkout();
+  int flag = {name}(arg, res, iw, w, mem);
+  {name}_release(mem);
+  if (flag) return 1;
+  for (int i = 0; i < {n_out}; ++i) printf("%.17g\\n", commands[i]);
+  return 0;
+}}
+"""
+
+
+def _tracking_text(model: str, f: ca.Function) -> str:
+    """The README paragraph on ``<model>_tracking``: its law and the meaning of each argument."""
+    if model == "diffdrive":
+        return ("The flatness tracking law of the dissertation (eqs 49-52, with the eq 38 inverse as corrected "
+                "in `flatsim/control.py`): `delta = F_ref'' + rho1 (F_ref' - F') + rho0 (F_ref - F)` per flat "
+                "coordinate, `F' = v (cos theta, sin theta)`, then `[u_bar, omega]` realising `F'' = delta`, "
+                "with `1/v` replaced by `v / (v^2 + epsilon^2)` (bounded at rest). Inputs: `state` = "
+                "`[x, y, theta, v]` (measured pose and the compensator speed `v` of eq 37), `ref` = rows "
+                "`F_ref, F_ref', F_ref''`, `gains` = `[rho0_x, rho1_x, rho0_y, rho1_y]`, `epsilon` (m/s, "
+                "0.01 in flatsim). Outputs: `commands` = `[u_bar, omega]`: integrate `v' = u_bar` and send "
+                "`(v, omega)` to the unicycle (eq 9); the position error then obeys `e'' + rho1 e' + rho0 e = 0` "
+                "(eqs 55-56) wherever `|v| >> epsilon`.")
+    r = f.size_in(1)[0] - 1
+    return (f"Flatness tracking through the model's decoupling map (relative degree r = {r}): "
+            f"`w = F_ref^({r}) + sum_k k_k (F_ref^(k) - F^(k))`, k = 0..{r - 1}, per flat coordinate, with "
+            f"`F^(k)` from the measured state (`{model}_state_to_jet`), then `commands = {model}_decouple(state, "
+            f"w, params)`, so that `F^({r}) = w` and each coordinate's error obeys `e^({r}) + k_{r - 1} "
+            f"e^({r - 1}) + ... + k_0 e = 0` (eqs 55-56 generalised). Inputs: `state` "
+            f"{f.size_in(0)[0]}, `ref` = rows `F_ref .. F_ref^({r})`, `gains` = `[k_0 .. k_{r - 1}` for x, "
+            f"then for y`]`, `params` in the model's parameter order.")
+
+
+def readme(model: str, functions: Sequence[ca.Function], example: str) -> str:
+    """The generated ``README.md``: calling convention, argument order and sizes, work arrays."""
+    lines = [
+        f"# `{model}`: generated C (flatsim export-c)",
+        "",
+        f"`{model}.c` and `{model}.h` are written by `flatsim export-c --model {model}` from CasADi's code "
+        "generator: C99, `casadi_real` is `double`, `casadi_int` is `long long int` (both overridable "
+        "with `-D` before including the header), no `main`, no dependency beyond `<math.h>` (link with "
+        "`-lm`). Do not edit them: re-export instead.",
+        "",
+        "```sh",
+        f"cc -std=c99 -O2 -c {model}.c                 # or: cc -shared -fPIC -O2 {model}.c -o lib{model}.so -lm",
+        f"cc -std=c99 -O2 example.c {model}.c -o example -lm && ./example",
+        "```",
+        "",
+        "## Calling convention",
+        "",
+        "Every function `F` has the CasADi signature",
+        "",
+        "```c",
+        "int F(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);",
+        "```",
+        "",
+        "- `arg[i]` points to input `i` (order below), `res[j]` to the buffer of output `j`; a matrix "
+        "(a flat jet, rows `F, F', F'', ...` of the flat output `(x, y)`) is stored **column-major**: "
+        "all x-derivatives, then all y-derivatives. A null `res[j]` skips that output.",
+        "- `arg` and `res` must have room for `F_SZ_ARG` and `F_SZ_RES` pointers, `iw` and `w` for "
+        "`F_SZ_IW` integers and `F_SZ_W` reals (work arrays; the sizes are macros of the header, and "
+        "`F_work` returns them). Declare them with `+ 1` where a size is 0.",
+        "- `mem = F_checkout()` before and `F_release(mem)` after (thread safety; the functions hold no "
+        "other state). The return value is 0 on success.",
+        "",
+        "| function | inputs (order, size) | outputs (size) | SZ_ARG, SZ_RES, SZ_IW, SZ_W |",
+        "|---|---|---|---|",
+    ]
+    for f in functions:
+        ins = "; ".join(f"`{f.name_in(i)}` {_shape(f, i)}" for i in range(f.n_in()))
+        outs = "; ".join(f"`{f.name_out(i)}` {_shape(f, i, out=True)}" for i in range(f.n_out()))
+        lines.append(f"| `{f.name()}` | {ins} | {outs} | {f.sz_arg()}, {f.sz_res()}, {f.sz_iw()}, {f.sz_w()} |")
+    tracking = functions[-1]
+    lines += [
+        "",
+        f"## The tracking controller `{tracking.name()}`",
+        "",
+        _tracking_text(model, tracking),
+        "",
+        "Gains are per flat coordinate, lowest derivative first. Call it at every control step with the "
+        "measured state and the reference jet at that instant.",
+        "",
+        "## Example call (`example.c`)",
+        "",
+        "```c",
+        example.rstrip(),
+        "```",
+        "",
+    ]
+    return "\n".join(lines)
+
+
+def _write(model: str, stage: Path) -> list[str]:
+    import casadi as ca_mod
+
+    functions = [*model_functions(model).values(), tracking_function(model)]
+    gen = ca_mod.CodeGenerator(f"{model}.c", {"with_header": True, "casadi_real": "double", "main": False})
+    for f in functions:
+        gen.add(f)
+    gen.generate(str(stage) + "/")
+    example = example_source(model, functions[-1])
+    (stage / "example.c").write_text(example, encoding="utf-8")
+    (stage / "README.md").write_text(readme(model, functions, example), encoding="utf-8")
+    return [f"{model}.c", f"{model}.h", "example.c", "README.md"]
+
+
+def _check_out(out: str | Path, flag: str) -> Path:
+    """``out`` resolved if an export may replace it: new, or a folder holding only export files."""
+    target = io.check_path(out, flag, directory=True)
+    if target.is_dir():
+        foreign = sorted(p.name for p in target.iterdir() if not (p.is_file() and EXPORT_FILES.fullmatch(p.name)))
+        if foreign:
+            shown = ", ".join(foreign[:3]) + (f" and {len(foreign) - 3} more" if len(foreign) > 3 else "")
+            raise ValueError(f"{flag}: {target} holds {shown}, not written by flatsim export-c; the folder is "
+                             "replaced as a whole, so choose a new or empty folder")
+    return target
+
+
+def export_c(model: str, out: str | Path) -> list[Path]:
+    """Write the C export of ``model`` into directory ``out`` (replaced as a whole); the written paths.
+
+    Parameters
+    ----------
+    model : str
+        A name of :func:`known_models` (``"diffdrive"``, ...).
+    out : str or Path
+        The export directory: new, or one holding only files of an earlier export.
+
+    Raises
+    ------
+    ValueError
+        One line naming ``--model`` (unknown model) or ``--out`` (unusable directory).
+    """
+    model = _check_model(model)
+    target = _check_out(out, "--out")
+    with io.output_lock(target, "--out"):
+        io.clean_stale(target)
+        target.parent.mkdir(parents=True, exist_ok=True)
+        stage = target.parent / f".{target.name}.tmp-{os.getpid()}"  # io.clean_stale's pattern for leftovers
+        try:
+            os.mkdir(stage, 0o700)
+            names = _write(model, stage)
+            os.chmod(stage, 0o755)
+            io.replace_directory(stage, target)
+        finally:
+            shutil.rmtree(stage, ignore_errors=True)
+    return [target / n for n in names]
+
+
+def _cli(args: argparse.Namespace) -> int:
+    paths = export_c(args.model, args.out)
+    print(f"wrote {args.out}: " + ", ".join(p.name for p in paths))
+    return 0
+
+
+def register(subparsers: Any, formatter_class: Callable[..., Any] = argparse.ArgumentDefaultsHelpFormatter
+             ) -> None:
+    """Add the ``export-c`` subcommand to ``flatsim``'s subparsers (``build_parser``)."""
+    p = subparsers.add_parser("export-c", help="write deployable C for a model's maps and tracking controller",
+                              formatter_class=formatter_class,
+                              description="Write self-contained C (CasADi code generation) for the model maps and "
+                                          "the closed-loop tracking controller of one robot, with a README.")
+    p.add_argument("--model", required=True, help="model name: diffdrive, car, trailer, ... (flatsim.models.names())")
+    p.add_argument("--out", required=True, help="output folder, new or written by export-c (replaced as a whole)")
+    p.set_defaults(func=_cli)

@@ -1,0 +1,168 @@
+"""`flatsim export-c`: the generated C, compiled with the system compiler, against the Python maps.
+
+Facts: the compiled maps equal the generated NumPy maps (an independent emission of the same
+SymPy expressions) on random inputs to 1e-12; the compiled tracking controller equals
+:func:`flatsim.control.flatness_law` on the NumPy backend; the example call gives the
+hand-computed commands; the header compiles alone under ``-Wall -Werror -std=c99``.
+"""
+
+from __future__ import annotations
+
+import ctypes
+import math
+import re
+import shutil
+import subprocess
+import sys
+from pathlib import Path
+
+import casadi as ca
+import numpy as np
+import pytest
+
+from flatsim import model
+from flatsim.backend import NumpyBackend
+from flatsim.checks import random_input
+from flatsim.control import FLAT_GAINS, flatness_law
+from flatsim.export_c import export_c, model_functions
+
+CC = shutil.which("cc") or shutil.which("gcc") or "cc"
+
+
+def _cc(*args: str | Path) -> None:
+    done = subprocess.run([CC, *map(str, args)], capture_output=True, text=True, timeout=300)
+    assert done.returncode == 0, done.stderr[-3000:]
+
+
+@pytest.fixture(scope="module")
+def exported(tmp_path_factory: pytest.TempPathFactory) -> tuple[Path, Path]:
+    """The diffdrive export and its shared library (``cc -shared -fPIC -O2 ... -lm``)."""
+    out = tmp_path_factory.mktemp("export") / "diffdrive-c"
+    written = export_c("diffdrive", out)
+    assert sorted(p.name for p in written) == ["README.md", "diffdrive.c", "diffdrive.h", "example.c"]
+    lib = out.parent / "libdiffdrive.so"
+    _cc("-shared", "-fPIC", "-O2", out / "diffdrive.c", "-o", lib, "-lm")
+    return out, lib
+
+
+def _close(got: object, want: np.ndarray, tol: float = 1e-12) -> float:
+    """Largest difference relative to ``max(1, |want|)``."""
+    g = np.asarray(ca.DM(got)).reshape(want.shape)
+    return float(np.max(np.abs(g - want)) / max(1.0, float(np.max(np.abs(want)))))
+
+
+def test_compiled_maps_equal_the_numpy_maps(exported: tuple[Path, Path]) -> None:
+    _, lib = exported
+    rng = np.random.default_rng(16)
+    numpy_maps = model.numpy_functions()
+    casadi_maps = model.casadi_functions()
+    assert set(model_functions("diffdrive")) == {f"diffdrive_{k}" for k in casadi_maps}
+    for name, f in casadi_maps.items():
+        compiled = ca.external(f"diffdrive_{name}", str(lib))
+        n = 20
+        inputs = [random_input(f.name_in(i), f.size_in(i), rng, n) for i in range(f.n_in())]
+        inputs = [x.reshape(n, -1) if f.size_in(i)[1] == 1 else x for i, x in enumerate(inputs)]
+        want = numpy_maps[name](*inputs)
+        want = want if isinstance(want, tuple) else (want,)
+        for k in range(n):
+            got = compiled(*[x[k] for x in inputs])
+            got = got if isinstance(got, tuple) else (got,)
+            assert len(got) == len(want)
+            for g, w in zip(got, want, strict=True):
+                assert _close(g, w[k]) <= 1e-12, name
+
+
+def test_compiled_tracking_equals_the_flatness_law(exported: tuple[Path, Path]) -> None:
+    _, lib = exported
+    tracking = ca.external("diffdrive_tracking", str(lib))
+    rng = np.random.default_rng(49)
+    n = 200
+    state = np.column_stack([rng.uniform(-2, 2, (n, 2)), rng.uniform(-np.pi, np.pi, n), rng.uniform(-1, 1, n)])
+    ref = rng.uniform(-2, 2, (n, 3, 2))
+    gains = rng.uniform(0.5, 10, (n, 4))
+    eps = rng.uniform(1e-3, 0.1, n)
+    B = NumpyBackend()
+    rows = [[ref[:, k, 0], ref[:, k, 1]] for k in range(3)] + [[np.zeros(n), np.zeros(n)]]
+    law = flatness_law(B, [state[:, 0], state[:, 1], state[:, 2]], state[:, 3], rows,
+                       {g: gains[:, i] for i, g in enumerate(FLAT_GAINS)}, eps)
+    want = np.column_stack([law.u_bar, law.omega])
+    for k in range(n):
+        assert _close(tracking(state[k], ref[k], gains[k], eps[k]), want[k]) <= 1e-12
+
+
+def test_example_call_gives_the_hand_computed_commands(exported: tuple[Path, Path]) -> None:
+    """At the origin heading along x at v = 0.5, reference 5 cm ahead and 2 cm aside moving at
+    (0.5, 0) with acceleration (0, 0.05), gains rho0 = 6, rho1 = 5 (poles -2, -3):
+    delta = (6 * 0.05, 0.05 + 6 * 0.02) = (0.3, 0.17), so u_bar = 0.3 and
+    omega = 0.5 / (0.5^2 + 0.01^2) * 0.17."""
+    out, _ = exported
+    exe = out.parent / "example"
+    _cc("-std=c99", "-Wall", "-Werror", "-O2", out / "example.c", out / "diffdrive.c", "-o", exe, "-lm")
+    done = subprocess.run([str(exe)], capture_output=True, text=True, timeout=60, check=True)
+    u_bar, omega = (float(v) for v in done.stdout.split())
+    assert u_bar == pytest.approx(0.3, abs=1e-15)
+    assert omega == pytest.approx(0.5 / (0.25 + 1e-4) * 0.17, rel=1e-15)
+    assert "example.c" in (out / "README.md").read_text()
+
+
+def test_header_compiles_alone_and_code_needs_libm_only(exported: tuple[Path, Path]) -> None:
+    out, lib = exported
+    _cc("-Wall", "-Werror", "-std=c99", "-fsyntax-only", "-x", "c", out / "diffdrive.h")
+    _cc("-Wall", "-Werror", "-std=c99", "-pedantic", "-c", out / "diffdrive.c", "-o", out.parent / "d.o")
+    includes = set(re.findall(r"#include\s*(\S+)", (out / "diffdrive.c").read_text()))
+    includes |= set(re.findall(r"#include\s*(\S+)", (out / "diffdrive.h").read_text()))
+    assert includes <= {"<math.h>"}
+    c_lib = ctypes.CDLL(str(lib))
+    for name in [*model_functions("diffdrive"), "diffdrive_tracking"]:
+        assert hasattr(c_lib, name) and hasattr(c_lib, f"{name}_work"), name
+        assert f"`{name}`" in (out / "README.md").read_text()
+
+
+def test_ctypes_call_follows_the_documented_convention(exported: tuple[Path, Path]) -> None:
+    """kin_dynamics (eq 37) through raw pointers: [v cos th, v sin th, omega, u_bar]."""
+    _, lib = exported
+    c_lib = ctypes.CDLL(str(lib))
+    i64, dbl = ctypes.c_longlong, ctypes.c_double
+    sizes = [i64() for _ in range(4)]
+    assert c_lib.diffdrive_kin_dynamics_work(*[ctypes.byref(s) for s in sizes]) == 0
+    n_arg, n_res, n_iw, n_w = (s.value for s in sizes)
+    state, inputs, rate = (dbl * 4)(1.0, 2.0, 0.5, 0.8), (dbl * 2)(0.3, -0.2), (dbl * 4)()
+    arg = (ctypes.POINTER(dbl) * n_arg)(ctypes.cast(state, ctypes.POINTER(dbl)),
+                                        ctypes.cast(inputs, ctypes.POINTER(dbl)))
+    res = (ctypes.POINTER(dbl) * n_res)(ctypes.cast(rate, ctypes.POINTER(dbl)))
+    iw, w = (i64 * (n_iw + 1))(), (dbl * (n_w + 1))()
+    mem = c_lib.diffdrive_kin_dynamics_checkout()
+    assert c_lib.diffdrive_kin_dynamics(arg, res, iw, w, mem) == 0
+    c_lib.diffdrive_kin_dynamics_release(mem)
+    assert list(rate) == pytest.approx([0.8 * math.cos(0.5), 0.8 * math.sin(0.5), -0.2, 0.3], abs=1e-15)
+
+
+def _cli(*args: str) -> subprocess.CompletedProcess[str]:
+    return subprocess.run([sys.executable, "-m", "flatsim", "export-c", *args], capture_output=True, text=True,
+                          timeout=300)
+
+
+def test_cli_unknown_model_is_one_line_and_exit_2(tmp_path: Path) -> None:
+    done = _cli("--model", "no-such-robot", "--out", str(tmp_path / "c"))
+    assert done.returncode == 2
+    assert done.stderr.count("\n") == 1 and "--model" in done.stderr and "diffdrive" in done.stderr
+    assert not (tmp_path / "c").exists()
+
+
+def test_cli_out_is_validated_and_replaced_as_a_whole(tmp_path: Path) -> None:
+    user = tmp_path / "mine"
+    user.mkdir()
+    (user / "notes.txt").write_text("keep")
+    done = _cli("--model", "diffdrive", "--out", str(user))
+    assert done.returncode == 2 and done.stderr.count("\n") == 1 and "--out" in done.stderr
+    assert (user / "notes.txt").read_text() == "keep"
+    a_file = tmp_path / "file"
+    a_file.write_text("x")
+    done = _cli("--model", "diffdrive", "--out", str(a_file))
+    assert done.returncode == 2 and "--out" in done.stderr and done.stderr.count("\n") == 1
+    out = tmp_path / "c"
+    assert _cli("--model", "diffdrive", "--out", str(out)).returncode == 0
+    (out / "stale.c").write_text("/* from an earlier export */")
+    assert _cli("--model", "diffdrive", "--out", str(out)).returncode == 0  # an export folder: replaced
+    assert sorted(p.name for p in out.iterdir()) == ["README.md", "diffdrive.c", "diffdrive.h", "example.c"]
+    assert not [p for p in tmp_path.iterdir() if p.name.startswith(".c.tmp-")]
