@@ -9,7 +9,7 @@ time scaling in flat space.
 from __future__ import annotations
 
 import math
-from collections.abc import Mapping
+from collections.abc import Callable, Mapping
 from dataclasses import dataclass, field, fields
 from typing import TypeAlias
 
@@ -111,6 +111,8 @@ class LimitReport:
 
     duration: float
     peaks: dict[str, Peak] = field(default_factory=dict)
+    #: units of quantities beyond the differential drive's (model-aware reports)
+    units: dict[str, str] = field(default_factory=dict)
 
     @property
     def ok(self) -> bool:
@@ -124,11 +126,12 @@ class LimitReport:
         return max(limited, key=lambda kv: kv[1]) if limited else ("", 0.0)
 
     def __str__(self) -> str:
-        unit = {"v": "m/s", "omega": "rad/s", "wheel_speed": "rad/s", "torque": "N m"}
+        unit = {"v": "m/s", "omega": "rad/s", "wheel_speed": "rad/s", "torque": "N m", **self.units}
         lines = ["| quantity | max | at t (s) | limit | ok |", "|---|---|---|---|---|"]
         for k, p in self.peaks.items():
             lim = "-" if p.limit is None else f"{p.limit:.6g}"
-            lines.append(f"| {k} ({unit[k]}) | {p.value:.6g} | {p.time:.4f} | {lim} | {'yes' if p.ok else 'NO'} |")
+            ok = "yes" if p.ok else "NO"
+            lines.append(f"| {k} ({unit.get(k, '-')}) | {p.value:.6g} | {p.time:.4f} | {lim} | {ok} |")
         return "\n".join(lines)
 
 
@@ -144,6 +147,70 @@ def _quantities(traj: FlatTrajectory, t: FloatArray, p: FloatArray) -> dict[str,
         "wheel_speed": (wheels.max(axis=1), wheels.argmax(axis=1)),
         "torque": (tau.max(axis=1), tau.argmax(axis=1)),
     }
+
+
+def peak_times(
+    traj: FlatTrajectory,
+    quantities: Callable[[FloatArray], Mapping[str, FloatArray]],
+    *,
+    samples_per_piece: int = 400,
+    candidates: int = 6,
+) -> tuple[dict[str, float], dict[str, float]]:
+    """Instants and values of the maxima over ``traj`` of each quantity ``quantities(t)`` returns.
+
+    ``quantities`` maps times ``(n,)`` to ``{name: values (n,)}``. Every local maximum of a
+    dense sampling (``samples_per_piece`` per piece, break points included) within a factor
+    2 of the sampled maximum (at most ``candidates`` per quantity) is refined by
+    golden-section search on its neighbouring sample interval, to ~1e-10 of the duration.
+    Used by :func:`check_limits` and the model-aware
+    :func:`flatsim.planning.models.check_model_limits`.
+    """
+    if samples_per_piece < 3:
+        raise ValueError("samples_per_piece must be >= 3")
+    t = np.unique(np.concatenate([np.linspace(a, b, samples_per_piece + 1)
+                                  for a, b in zip(traj.breaks[:-1], traj.breaks[1:], strict=True)]))
+    sampled = dict(quantities(t))
+    lo, hi, which = [], [], []
+    for name, vals in sampled.items():
+        top = float(np.max(vals))
+        padded = np.concatenate([[-np.inf], vals, [-np.inf]])
+        local = np.flatnonzero((padded[1:-1] >= padded[:-2]) & (padded[1:-1] >= padded[2:]) & (vals >= 0.5 * top))
+        local = local[np.argsort(vals[local])[::-1][:candidates]]
+        for i in local.tolist():
+            lo.append(t[max(i - 1, 0)])
+            hi.append(t[min(i + 1, len(t) - 1)])
+            which.append(name)
+    a, b = np.array(lo), np.array(hi)
+    best_t = {name: float(t[np.argmax(v)]) for name, v in sampled.items()}
+    best_v = {name: float(np.max(v)) for name, v in sampled.items()}
+    names = np.array(which)
+    if len(a):
+        invphi = (math.sqrt(5) - 1) / 2
+
+        def f(x: FloatArray) -> FloatArray:
+            q = quantities(x)
+            return np.array([q[n][i] for i, n in enumerate(names)])
+
+        c, d = b - invphi * (b - a), a + invphi * (b - a)
+        fc, fd = f(c), f(d)
+        tol = 1e-10 * traj.duration
+        for _ in range(200):
+            if np.all(b - a <= tol):
+                break
+            left = fc >= fd  # the maximum lies in [a, d], else in [c, b]
+            a, b = np.where(left, a, c), np.where(left, d, b)
+            c_next = np.where(left, b - invphi * (b - a), d)
+            d_next = np.where(left, c, a + invphi * (b - a))
+            fx = f(np.where(left, c_next, d_next))  # one new point per bracket
+            fc, fd = np.where(left, fx, fd), np.where(left, fc, fx)
+            c, d = c_next, d_next
+        # final evaluation at the bracket midpoints
+        xm = (a + b) / 2
+        fm = f(xm)
+        for i, n in enumerate(names):
+            if fm[i] > best_v[n]:
+                best_v[n], best_t[n] = float(fm[i]), float(xm[i])
+    return best_t, best_v
 
 
 def check_limits(
@@ -175,53 +242,10 @@ def check_limits(
     """
     if not isinstance(traj, FlatTrajectory):
         raise ValueError(f"traj: expected a FlatTrajectory, got {type(traj).__name__}")
-    if samples_per_piece < 3:
-        raise ValueError("samples_per_piece must be >= 3")
     lim = Limits.coerce(limits)
     p = model.params_array(params)
-    t = np.unique(np.concatenate([np.linspace(a, b, samples_per_piece + 1)
-                                  for a, b in zip(traj.breaks[:-1], traj.breaks[1:], strict=True)]))
-    sampled = _quantities(traj, t, p)
-    lo, hi, which = [], [], []
-    for name, (vals, _) in sampled.items():
-        top = float(np.max(vals))
-        padded = np.concatenate([[-np.inf], vals, [-np.inf]])
-        local = np.flatnonzero((padded[1:-1] >= padded[:-2]) & (padded[1:-1] >= padded[2:]) & (vals >= 0.5 * top))
-        local = local[np.argsort(vals[local])[::-1][:candidates]]
-        for i in local.tolist():
-            lo.append(t[max(i - 1, 0)])
-            hi.append(t[min(i + 1, len(t) - 1)])
-            which.append(name)
-    a, b = np.array(lo), np.array(hi)
-    best_t = {name: float(t[np.argmax(v)]) for name, (v, _) in sampled.items()}
-    best_v = {name: float(np.max(v)) for name, (v, _) in sampled.items()}
-    names = np.array(which)
-    if len(a):
-        invphi = (math.sqrt(5) - 1) / 2
-
-        def f(x: FloatArray) -> FloatArray:
-            q = _quantities(traj, x, p)
-            return np.array([q[n][0][i] for i, n in enumerate(names)])
-
-        c, d = b - invphi * (b - a), a + invphi * (b - a)
-        fc, fd = f(c), f(d)
-        tol = 1e-10 * traj.duration
-        for _ in range(200):
-            if np.all(b - a <= tol):
-                break
-            left = fc >= fd  # the maximum lies in [a, d], else in [c, b]
-            a, b = np.where(left, a, c), np.where(left, d, b)
-            c_next = np.where(left, b - invphi * (b - a), d)
-            d_next = np.where(left, c, a + invphi * (b - a))
-            fx = f(np.where(left, c_next, d_next))  # one new point per bracket
-            fc, fd = np.where(left, fx, fd), np.where(left, fc, fx)
-            c, d = c_next, d_next
-        # final evaluation at the bracket midpoints
-        xm = (a + b) / 2
-        fm = f(xm)
-        for i, n in enumerate(names):
-            if fm[i] > best_v[n]:
-                best_v[n], best_t[n] = float(fm[i]), float(xm[i])
+    best_t, _ = peak_times(traj, lambda x: {n: v for n, (v, _) in _quantities(traj, x, p).items()},
+                           samples_per_piece=samples_per_piece, candidates=candidates)
     at = _quantities(traj, np.array([best_t[n] for n in QUANTITIES]), p)
     peaks = {}
     for j, n in enumerate(QUANTITIES):
