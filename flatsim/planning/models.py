@@ -29,7 +29,7 @@ from __future__ import annotations
 
 import math
 from collections.abc import Mapping
-from typing import TYPE_CHECKING, Any
+from typing import Any, Protocol
 
 import numpy as np
 from numpy.typing import ArrayLike
@@ -40,8 +40,34 @@ from flatsim.planning.heading_aware import rest_to_rest
 from flatsim.planning.limits import LimitReport, Peak, peak_times
 from flatsim.planning.trajectory import REST_TOL, FlatTrajectory, _times
 
-if TYPE_CHECKING:
-    from flatsim.models import Model
+
+class Model(Protocol):
+    """What the model-aware runtime uses of a ``flatsim.models.Model`` (the interface of issue 16).
+
+    Maps broadcast over leading batch axes; ``params`` a dict, an array in ``param_names``
+    order, or None for the defaults. Jets are ``(..., K + 1, 2)``, ``K = flat_order``.
+    """
+
+    name: str
+    state_names: tuple[str, ...]
+    input_names: tuple[str, ...]
+    flat_order: int
+    relative_degree: int
+    limits: dict[str, float]
+
+    def dynamics(self, state: Any, inputs: Any, params: Any = None) -> Any: ...
+
+    def flat_to_state(self, jet: Any, params: Any = None) -> Any: ...
+
+    def flat_to_input(self, jet: Any, params: Any = None) -> Any: ...
+
+    def state_to_flat(self, state: Any, params: Any = None) -> Any: ...
+
+    def limit_values(self, jet: Any, params: Any = None) -> dict[str, Any]: ...
+
+    def state_to_jet(self, state: Any, params: Any = None) -> Any: ...
+
+    def decouple(self, state: Any, w: Any, params: Any = None) -> Any: ...
 
 #: the Richardson step at a rest, as a fraction of the duration
 REST_STEP = 1e-3
@@ -49,9 +75,12 @@ REST_STEP = 1e-3
 
 def resolve(model: str | Model) -> Model:
     """The ``Model`` named ``model`` (:func:`flatsim.models.get`), or ``model`` itself."""
-    from flatsim import models
+    if not isinstance(model, str):
+        return model
+    from flatsim import models  # type: ignore[attr-defined,unused-ignore]
 
-    return models.get(model) if isinstance(model, str) else model
+    found: Model = models.get(model)
+    return found
 
 
 def model_jet(model: str | Model, traj: FlatTrajectory, t: ArrayLike) -> FloatArray:
@@ -146,10 +175,13 @@ def _bounds(m: Model, limits: Mapping[str, float] | None) -> dict[str, float]:
 
 def _quantities_fn(m: Model, traj: FlatTrajectory, params: Any) -> Any:
     def quantities(t: FloatArray) -> dict[str, FloatArray]:
+        with np.errstate(invalid="ignore", divide="ignore", over="ignore"):  # rest instants: replaced below
+            return _quantities(t)
+
+    def _quantities(t: FloatArray) -> dict[str, FloatArray]:
         state, inputs = model_states(m, traj, t, params)
         jet = traj.eval(t, order=m.flat_order)
-        with np.errstate(invalid="ignore", divide="ignore"):
-            values = {k: np.abs(np.asarray(v, dtype=float)) for k, v in m.limit_values(jet, params).items()}
+        values = {k: np.abs(np.asarray(v, dtype=float)) for k, v in m.limit_values(jet, params).items()}
         names = list(values)
 
         def limited(j: FloatArray) -> FloatArray:
@@ -157,12 +189,12 @@ def _quantities_fn(m: Model, traj: FlatTrajectory, params: Any) -> Any:
 
         for i in np.flatnonzero(_rest_mask(jet)):  # the same one-sided limit as the state
             lim = _rest_values(m, traj, float(t[i]), params, limited)
-            for k, v in zip(names, lim, strict=True):
-                values[k][i] = v
-        for k, name in enumerate(m.state_names):
-            values.setdefault(name, np.abs(state[:, k]))
-        for k, name in enumerate(m.input_names):
-            values.setdefault(name, np.abs(inputs[:, k]))
+            for key, v in zip(names, lim, strict=True):
+                values[key][i] = v
+        for col, name in enumerate(m.state_names):
+            values.setdefault(name, np.abs(state[:, col]))
+        for col, name in enumerate(m.input_names):
+            values.setdefault(name, np.abs(inputs[:, col]))
         return values
     return quantities
 
@@ -194,20 +226,20 @@ def scaling_powers(model: str | Model, traj: FlatTrajectory, params: Any = None,
     """
     m = resolve(model)
     rep = report or check_model_limits(m, traj, params)
-    slow = traj.scaled(2 * traj.duration)
-    q1, q2 = _quantities_fn(m, traj, params), _quantities_fn(m, slow, params)
+    slow = _quantities_fn(m, traj.scaled(2 * traj.duration), params)
     powers = {}
     for k, peak in rep.peaks.items():
+        if peak.limit is None and report is not None:
+            continue  # only the bounded quantities matter to min_duration_model
         if peak.value <= 1e-12:
             powers[k] = 0
             continue
-        ratio = float(q2(np.array([2 * peak.time]))[k][0]) / peak.value
+        ratio = float(slow(np.array([2 * peak.time]))[k][0]) / peak.value
         p = -math.log2(ratio) if ratio > 0 else math.inf
-        if not abs(p - round(p)) < 1e-6:
+        if not (math.isfinite(p) and abs(p - round(p)) < 1e-6):
             raise ValueError(f"limits.{k}: not homogeneous under time scaling (ratio {ratio:.6g}); "
                              "min_duration cannot scale it")
         powers[k] = round(p)
-    del q1
     return powers
 
 
@@ -241,7 +273,7 @@ def min_duration_model(model: str | Model, traj: FlatTrajectory, params: Any = N
     if not factors:
         raise ValueError("limits: no limit that scales with the duration (give a speed, rate or acceleration, "
                          f"e.g. {m.state_names[-1]!r} or an input name)")
-    a = max(factors)
+    a = float(max(factors))
     if not a > 0:
         raise ValueError("traj: the trajectory does not move, so it has no minimum duration")
     return traj.duration * a

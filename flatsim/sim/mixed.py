@@ -1,0 +1,261 @@
+"""Tracking for every model and mixed teams (issue 16, item 3).
+
+- :func:`gains_from_poles`: the gains ``k_0 .. k_(r-1)`` whose error dynamics
+  ``e^(r) + k_(r-1) e^(r-1) + ... + k_0 e = 0`` have the given poles (eqs 53-56 for ``r = 2``).
+- :func:`tracking_inputs`: the flatness tracking controller of any model through its
+  decoupling map: ``w = F_ref^(r) + sum_k k_k (F_ref^(k) - F^(k))`` per flat coordinate, with
+  ``F^(k)`` from ``Model.state_to_jet``, and ``inputs = Model.decouple(state, w)``, so that
+  ``F^(r) = w`` (the NumPy twin of ``<model>_tracking`` in :mod:`flatsim.export_c`).
+- :func:`track`: one robot of any model on a flat reference, RK4 (:mod:`flatsim.integrate`).
+- :func:`simulate_team`: a differential-drive leader on its plan (the flatness law of
+  :mod:`flatsim.control`, eqs 49-56, on the extended kinematic model of eq 37) and
+  followers of any model, each tracking the formation reference of eqs 28-30 built from the
+  leader's broadcast (:func:`flatsim.control.broadcast`, eqs 57-66) with its ``(l, phi)``.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable, Mapping, Sequence
+from dataclasses import dataclass
+from typing import TYPE_CHECKING, Any
+
+import numpy as np
+import numpy.typing as npt
+
+from flatsim import control, model
+from flatsim.backend import NumpyBackend
+from flatsim.integrate import rk4
+from flatsim.model import FloatArray
+from flatsim.planning.models import Model, resolve
+
+if TYPE_CHECKING:
+    from flatsim.planning import FlatTrajectory
+
+
+def gains_from_poles(poles: Sequence[float]) -> FloatArray:
+    """``[k_0, .., k_(r-1)]`` with ``s^r + k_(r-1) s^(r-1) + ... + k_0 = prod (s - p)``.
+
+    Poles must be real and negative (a stable, non-oscillating error). ``(-2, -3)`` gives
+    ``[6, 5]``: ``rho0 = 6``, ``rho1 = 5`` of eqs 51-52.
+    """
+    p = np.asarray(poles, dtype=float)
+    if p.ndim != 1 or len(p) == 0 or not np.all(np.isfinite(p)) or np.any(p >= 0):
+        raise ValueError(f"poles: expected real negative numbers, got {poles!r}")
+    out: FloatArray = np.real(np.poly(p))[::-1][:-1].copy()
+    return out
+
+
+def tracking_inputs(m: str | Model, state: npt.ArrayLike, ref: npt.ArrayLike, gains: npt.ArrayLike,
+                    params: Any = None) -> FloatArray:
+    """Inputs ``(..., m)`` of the flatness tracking controller of model ``m``.
+
+    Parameters
+    ----------
+    state : (..., n) measured state in ``Model.state_names`` order.
+    ref : (..., r + 1, 2) rows ``F_ref .. F_ref^(r)`` of the reference flat output
+        (more rows are ignored), ``r = Model.relative_degree``.
+    gains : (..., 2, r) or (..., 2 r) ``k_0 .. k_(r-1)`` for x, then for y (the layout of
+        :data:`flatsim.control.FLAT_GAINS` for ``r = 2``).
+    """
+    mod = resolve(m)
+    r = mod.relative_degree
+    x = np.asarray(state, dtype=float)
+    R = np.asarray(ref, dtype=float)
+    if R.ndim < 2 or R.shape[-1] != 2 or R.shape[-2] < r + 1:
+        raise ValueError(f"ref: expected shape (..., {r + 1}, 2) (rows F_ref .. F_ref^({r})), got {R.shape}")
+    K = np.asarray(gains, dtype=float)
+    if K.shape[-1] == 2 * r:
+        K = K.reshape(K.shape[:-1] + (2, r))
+    if K.shape[-2:] != (2, r):
+        raise ValueError(f"gains: expected shape (..., 2, {r}) or (..., {2 * r}), got {K.shape}")
+    jet = np.asarray(mod.state_to_jet(x, params), dtype=float)  # (..., r, 2)
+    err = R[..., :r, :] - jet
+    w = R[..., r, :] + np.einsum("...ik,...ki->...i", K, err)
+    return np.asarray(mod.decouple(x, w, params), dtype=float)
+
+
+@dataclass
+class Tracked:
+    """A tracking run: ``time`` ``(n,)``, ``state`` ``(n, n_x)``, flat-output ``error`` ``(n, r, 2)``
+    (reference minus robot, derivatives 0..r-1)."""
+
+    time: FloatArray
+    state: FloatArray
+    error: FloatArray
+
+
+def track(m: str | Model, reference: Callable[[float], FloatArray] | FlatTrajectory, x0: npt.ArrayLike,
+          poles: Sequence[float], duration: float, dt: float = 0.01, params: Any = None) -> Tracked:
+    """Simulate one robot of model ``m`` from ``x0`` tracking ``reference`` (RK4, step ``dt``).
+
+    ``reference`` is a :class:`~flatsim.planning.FlatTrajectory` or ``t -> rows (r + 1, 2)``;
+    ``poles`` (``r`` of them) set the gains of both flat coordinates (:func:`gains_from_poles`).
+    Wherever the decoupling map is regular the error obeys the linear ODE of those poles.
+    """
+    mod = resolve(m)
+    r = mod.relative_degree
+    if len(poles) != r:
+        raise ValueError(f"poles: model {mod.name} has relative degree {r}, so {r} poles, got {len(poles)}")
+    k = gains_from_poles(poles)
+    gains = np.stack([k, k])
+    if callable(reference):
+        ref_at = reference
+    else:
+        traj = reference
+
+        def ref_at(t: float) -> FloatArray:
+            rows: FloatArray = traj.eval([min(t, traj.duration)], order=r)[0]
+            return rows
+
+    def rate(t: float, x: FloatArray) -> FloatArray:
+        u = tracking_inputs(mod, x, ref_at(t), gains, params)
+        return np.asarray(mod.dynamics(x, u, params), dtype=float)
+
+    times = np.arange(0.0, duration + dt / 2, dt)
+    states = rk4(rate, np.asarray(x0, dtype=float), times)
+    jets = np.asarray(mod.state_to_jet(states, params), dtype=float)
+    refs = np.stack([ref_at(float(t))[:r] for t in times])
+    return Tracked(times, states, refs - jets)
+
+
+@dataclass
+class TeamRun:
+    """A mixed-team run: ``time`` ``(n,)``; per robot its ``model`` name, ``state`` ``(n, n_x)``,
+    flat output ``position`` ``(n, 2)``, ``reference`` position ``(n, 2)``; the leader's pose
+    ``(n, 3)``; per follower the measured ``l_phi`` ``(n, 2)`` to the leader (eq 27 as the
+    toolkit measures it, ``flatsim.model.formation_measure``)."""
+
+    time: FloatArray
+    models: dict[str, str]
+    states: dict[str, FloatArray]
+    positions: dict[str, FloatArray]
+    references: dict[str, FloatArray]
+    leader_pose: FloatArray
+    l_phi: dict[str, FloatArray]
+
+
+@dataclass(frozen=True)
+class Follower:
+    """A follower of a mixed team: name, model, desired ``(l, phi)`` to the leader, poles, initial state."""
+
+    name: str
+    model: str
+    l_phi: tuple[float, float]
+    poles: tuple[float, ...]
+    x0: tuple[float, ...] | None = None
+
+
+def _leader_rows(plan: FlatTrajectory, t: float) -> FloatArray:
+    rows: FloatArray = plan.eval([min(t, plan.duration)], order=4)[0]
+    return rows
+
+
+def simulate_team(plan: FlatTrajectory, followers: Sequence[Follower], *,
+                  leader_gains: Mapping[str, float] | None = None, leader_x0: npt.ArrayLike | None = None,
+                  duration: float | None = None, dt: float = 0.01, epsilon: float = 0.01,
+                  params: Mapping[str, Any] | None = None) -> TeamRun:
+    """Simulate a differential-drive leader on ``plan`` and followers of any model (RK4, step ``dt``).
+
+    The leader runs :func:`flatsim.control.flatness_law` (eqs 49-56, ``leader_gains`` by
+    :data:`flatsim.control.FLAT_GAINS` name, default rho0 = 6, rho1 = 5) on the extended
+    kinematic model (eq 37), state ``[x, y, theta, v]``. Each follower tracks the formation
+    reference (eqs 28-30, ``flatsim.model.formation_reference``) of the leader's broadcast
+    (flat jet ``F..F'''`` and heading jet, :func:`flatsim.control.broadcast`) with its
+    ``(l, phi)``, through :func:`tracking_inputs` (relative degree at most 3: the broadcast
+    holds ``F'''``). A follower without ``x0`` starts on its reference at rest
+    (``Model.flat_to_state`` of the reference at ``t = 0`` moved by ``1e-3`` s to leave the rest).
+    ``params`` maps follower names to their model parameters (defaults otherwise).
+    """
+    B = NumpyBackend()
+    gains = dict(leader_gains or {"rho0_x": 6.0, "rho1_x": 5.0, "rho0_y": 6.0, "rho1_y": 5.0})
+    T = plan.duration if duration is None else float(duration)
+    mods = [resolve(f.model) for f in followers]
+    for f, mod in zip(followers, mods, strict=True):
+        if mod.relative_degree > 3:
+            raise ValueError(f"followers.{f.name}.model: relative degree {mod.relative_degree} > 3 needs the "
+                             "leader's snap, which the broadcast does not carry")
+        if len(f.poles) != mod.relative_degree:
+            raise ValueError(f"followers.{f.name}.poles: model {mod.name} needs {mod.relative_degree} poles")
+    fgains = [np.stack([gains_from_poles(f.poles)] * 2) for f in followers]
+    fparams = [(params or {}).get(f.name) for f in followers]
+    sizes = [len(mod.state_names) for mod in mods]
+    offsets = np.concatenate([[4], 4 + np.cumsum(sizes)]).astype(int)
+    g = {k: np.array([v]) for k, v in gains.items()}
+    eps = np.array([epsilon])
+
+    def leader(t: float, xl: FloatArray) -> tuple[FloatArray, FloatArray, FloatArray]:
+        rows = _leader_rows(plan, t)
+        ref = [[rows[k, :1], rows[k, 1:]] for k in range(5)]
+        pose = [xl[:1], xl[1:2], xl[2:3]]
+        out = control.flatness_law(B, pose, xl[3:4], ref, g, eps)
+        flat, heading = control.broadcast(B, pose, xl[3:4], out.u_bar, out.omega, out.u_bar_dot, out.omega_dot,
+                                          out.omega_ddot)
+        jet = np.array([[float(a[0]), float(b[0])] for a, b in flat])
+        hj = np.array([float(h[0]) for h in heading])
+        rate = np.array([xl[3] * np.cos(xl[2]), xl[3] * np.sin(xl[2]), float(out.omega[0]), float(out.u_bar[0])])
+        return rate, jet, hj
+
+    def refs(jet: FloatArray, hj: FloatArray) -> list[FloatArray]:
+        return [model.formation_reference(jet, hj, np.asarray(f.l_phi, dtype=float)) for f in followers]
+
+    def rate(t: float, X: FloatArray) -> FloatArray:
+        lrate, jet, hj = leader(t, X[:4])
+        out = [lrate]
+        for i, (mod, R) in enumerate(zip(mods, refs(jet, hj), strict=True)):
+            x = X[offsets[i]:offsets[i + 1]]
+            u = tracking_inputs(mod, x, R, fgains[i], fparams[i])
+            out.append(np.asarray(mod.dynamics(x, u, fparams[i]), dtype=float))
+        return np.concatenate(out)
+
+    rows0 = _leader_rows(plan, 0.0)
+    if leader_x0 is None:
+        st, _ = plan.states([0.0])
+        xl0 = np.array([rows0[0, 0], rows0[0, 1], st[0, 2], 0.0])
+    else:
+        xl0 = np.asarray(leader_x0, dtype=float)
+    _, jet0, hj0 = leader(0.0, xl0)
+    x0s = []
+    for f, mod, R, p in zip(followers, mods, refs(jet0, hj0), fparams, strict=True):
+        if f.x0 is not None:
+            x0s.append(np.asarray(f.x0, dtype=float))
+            continue
+        x0s.append(_start_on_reference(mod, R, p))
+    times = np.arange(0.0, T + dt / 2, dt)
+    hist = rk4(rate, np.concatenate([xl0, *x0s]), times)
+    states = {"leader": hist[:, :4]}
+    positions = {"leader": hist[:, :2]}
+    references = {"leader": np.stack([_leader_rows(plan, float(t))[0] for t in times])}
+    names = {"leader": "diffdrive"}
+    l_phi: dict[str, FloatArray] = {}
+    ref_hist = [[] for _ in followers]  # type: list[list[FloatArray]]
+    for k, t in enumerate(times):
+        _, jet, hj = leader(float(t), hist[k, :4])
+        for i, R in enumerate(refs(jet, hj)):
+            ref_hist[i].append(R[0])
+    for i, (f, mod) in enumerate(zip(followers, mods, strict=True)):
+        xs = hist[:, offsets[i]:offsets[i + 1]]
+        states[f.name] = xs
+        positions[f.name] = np.asarray(mod.state_to_flat(xs, fparams[i]), dtype=float)
+        references[f.name] = np.array(ref_hist[i])
+        names[f.name] = mod.name
+        l_phi[f.name] = model.formation_measure(hist[:, :3], positions[f.name])
+    return TeamRun(times, names, states, positions, references, hist[:, :3].copy(), l_phi)
+
+
+def _start_on_reference(mod: Model, R: FloatArray, params: Any) -> FloatArray:
+    """A state on the reference position with the reference's direction, at (almost) rest.
+
+    A reference at rest gives no heading through ``flat_to_state``; the jet is nudged to a
+    small speed along the direction of the reference's first non-zero derivative, or along
+    ``+x`` if none.
+    """
+    K = mod.flat_order
+    jet = np.zeros((K + 1, 2))
+    jet[: min(K + 1, len(R))] = R[: K + 1]
+    direction = next((R[k] for k in range(1, len(R)) if np.linalg.norm(R[k]) > 1e-12), np.array([1.0, 0.0]))
+    direction = direction / np.linalg.norm(direction)
+    if np.linalg.norm(jet[1]) < 1e-9:
+        jet[1] = 1e-6 * direction
+        jet[2:] = 0.0
+    x0: FloatArray = np.asarray(mod.flat_to_state(jet, params), dtype=float)
+    return x0
