@@ -1,0 +1,104 @@
+"""A mixed team (issue 16, item 3): a differential-drive leader, followers of other models.
+
+Fact: for a leader driving a straight line at constant speed and heading 0, the formation
+reference of eqs 28-30 is the leader's position moved by ``-l (cos phi, sin phi)``, so a
+follower that tracks it ends at separation ``l`` and bearing ``phi`` (eq 27 as the toolkit
+measures it) and its position error decays like the slowest chosen pole. The followers are
+the hand-written kinematic car of tests/test_model_runtime.py (relative degree 3) and the
+extended kinematic unicycle of eq 37 through the generated maps (relative degree 2).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+
+import numpy as np
+import pytest
+
+from flatsim import model
+from flatsim.planning import FlatTrajectory
+from flatsim.sim.mixed import Follower, simulate_team
+from tests.test_model_runtime import HandCar
+
+
+@dataclass(frozen=True)
+class Unicycle:
+    """The extended kinematic model of eq 37 through the generated maps (``kin_*``)."""
+
+    name: str = "unicycle"
+    state_names: tuple[str, ...] = ("x", "y", "theta", "v")
+    input_names: tuple[str, ...] = ("u_bar", "omega")
+    flat_order: int = 2
+    relative_degree: int = 2
+    limits: dict[str, float] = field(default_factory=dict)
+
+    def dynamics(self, s, u, params=None):
+        return model.kin_dynamics(s, u)
+
+    def flat_to_state(self, jet, params=None):
+        return model.kin_flat_to_state(jet)[0]
+
+    def flat_to_input(self, jet, params=None):
+        return model.kin_flat_to_state(jet)[1]
+
+    def state_to_flat(self, s, params=None):
+        return np.asarray(s, float)[..., :2]
+
+    def limit_values(self, jet, params=None):
+        return {}
+
+    def state_to_jet(self, s, params=None):
+        s = np.asarray(s, float)
+        h = np.stack([np.cos(s[..., 2]), np.sin(s[..., 2])], -1)
+        return np.stack([s[..., :2], s[..., 3:4] * h], -2)
+
+    def decouple(self, s, w, params=None):
+        return model.kin_decouple(s, w, 1e-6)
+
+
+SPEED = 0.4
+
+
+def _straight_line(duration: float) -> FlatTrajectory:
+    coeffs = np.zeros((1, 2, 6))
+    coeffs[0, 0, 1] = SPEED  # x = 0.4 t, y = 0
+    return FlatTrajectory([0.0, duration], coeffs)
+
+
+@pytest.fixture(scope="module")
+def run():
+    followers = [
+        Follower("car1", HandCar(), (1.0, math.radians(30)), (-1.0, -1.5, -2.0),
+                 x0=(-0.9, -0.45, 0.05, SPEED, 0.0, 0.0)),
+        Follower("uni1", Unicycle(), (1.2, -math.radians(40)), (-1.0, -1.5),
+                 x0=(-0.85, 0.85, -0.1, 0.3)),
+    ]
+    return simulate_team(_straight_line(14.0), followers, leader_x0=[0.0, 0.0, 0.0, SPEED], dt=0.01), followers
+
+
+def test_mixed_team_keeps_its_formation(run) -> None:
+    result, followers = run
+    assert result.models == {"leader": "diffdrive", "car1": "hand_car", "uni1": "unicycle"}
+    assert result.leader_pose[-1] == pytest.approx([SPEED * 14.0, 0.0, 0.0], abs=1e-9)  # on its plan
+    for f in followers:
+        l_des, phi_des = f.l_phi
+        final = result.l_phi[f.name][-1]
+        assert l_des - 1e-4 < final[0] < l_des + 1e-4
+        assert phi_des - 1e-4 < final[1] < phi_des + 1e-4
+        want = result.leader_pose[-1, :2] - l_des * np.array([math.cos(phi_des), math.sin(phi_des)])
+        assert np.linalg.norm(result.positions[f.name][-1] - want) < 1e-4
+        # the initial error is not small: the formation is restored, not merely kept
+        assert abs(result.l_phi[f.name][0, 0] - l_des) + abs(result.l_phi[f.name][0, 1] - phi_des) > 0.02
+
+
+def test_position_errors_decay_at_the_slowest_pole(run) -> None:
+    """With exact decoupling the error is a sum of e^(p t): beyond the transient, over 2 s the
+    error shrinks by e^(-1 * 2) (slowest pole -1) to within the faster modes' share."""
+    result, followers = run
+    t = result.time
+    for f in followers:
+        err = np.linalg.norm(result.references[f.name] - result.positions[f.name], axis=1)
+        i, j = np.searchsorted(t, 6.0), np.searchsorted(t, 8.0)
+        ratio = err[j] / err[i]
+        assert math.exp(-2.0) * 0.9 < ratio < math.exp(-2.0) * 1.1
