@@ -38,12 +38,10 @@ EXAMPLE_EPSILON = 0.01
 
 
 def known_models() -> list[str]:
-    """The models that can be exported: :func:`flatsim.models.names` where it exists, else ``["diffdrive"]``."""
-    try:
-        from flatsim import models
-    except ImportError:
-        return ["diffdrive"]
-    return list(models.names())
+    """The models that can be exported (:func:`flatsim.planning.models.model_names`)."""
+    from flatsim.planning.models import model_names
+
+    return model_names()
 
 
 def _check_model(name: object) -> str:

@@ -54,7 +54,7 @@ class Unicycle:
         return np.stack([s[..., :2], s[..., 3:4] * h], -2)
 
     def decouple(self, s, w, params=None):
-        return model.kin_decouple(s, w, 1e-6)
+        return model.kin_decouple(s, w, 0.01)  # the scenario's epsilon (eq 38 regularised)
 
 
 SPEED = 0.4
@@ -102,3 +102,31 @@ def test_position_errors_decay_at_the_slowest_pole(run) -> None:
         i, j = np.searchsorted(t, 6.0), np.searchsorted(t, 8.0)
         ratio = err[j] / err[i]
         assert math.exp(-2.0) * 0.9 < ratio < math.exp(-2.0) * 1.1
+
+
+def test_a_scenario_naming_another_model_runs_through_the_mixed_runtime(monkeypatch) -> None:
+    """``scenarios.formation(..., models=[...])`` with a model other than diffdrive goes to
+    flatsim.sim.mixed from ``simulate.run``. With the eq 37 unicycle as that model and the
+    default poles (-1, -1.5), i.e. rho0 = 1.5 and rho1 = 2.5, the followers move as the
+    established team simulation moves differential-drive followers with those gains."""
+    from flatsim import planning, scenarios, simulate
+    from flatsim.sim import mixed
+
+    uni = Unicycle()
+    monkeypatch.setattr(planning.models, "model_names", lambda: ["diffdrive", "unicycle"])
+    monkeypatch.setattr(mixed, "resolve", lambda m: uni if m == "unicycle" else m)
+    gains = {"rho0_x": 1.5, "rho1_x": 2.5, "rho0_y": 1.5, "rho1_y": 2.5}
+    common = {"duration": 6.0, "dt": 0.005, "flatness": gains}
+    sc = scenarios.formation(2, controller="flatness", models=["unicycle", "unicycle"], **common)
+    assert [f.model for f in sc.followers] == ["unicycle", "unicycle"]
+    assert 'model = "unicycle"' in sc.to_toml()
+    mixed_run = simulate.run(sc)
+    assert mixed_run.metrics["mixed"]["models"]["follower1"] == "unicycle"
+    plain = simulate.run(scenarios.formation(2, controller="flatness", **common), backend="numpy", check_step=False)
+    for robot in ("leader", "follower1", "follower2"):
+        got, want = mixed_run.states[robot], plain.states[robot]
+        assert got.shape == want.shape
+        assert np.max(np.abs(got[:, :2] - want[:, :2])) < 1e-4, robot
+    err = mixed_run.metrics["controllers"]["flatness"]["follower2"]["distance_error"]["max"]
+    assert err == pytest.approx(plain.metrics["controllers"]["flatness"]["follower2"]["distance_error"]["max"],
+                                abs=1e-4)

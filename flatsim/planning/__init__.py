@@ -21,6 +21,9 @@ Modules, one concept each
     sampling refined by golden-section search) and :func:`min_duration` (exact time scaling).
 :mod:`~flatsim.planning.optimal`
     Optimal rest-to-rest plans with CasADi + IPOPT (``optimal.plan``, ``optimal.solve``).
+:mod:`~flatsim.planning.models`
+    The same for any robot model of :mod:`flatsim.models` (``plan_rest_to_rest``,
+    ``model_states``, ``check_model_limits``, ``min_duration_model``).
 :mod:`~flatsim.planning.registry`
     :data:`PLANNERS`, the one registry of leader planners, and :func:`plan_between`.
 
@@ -28,7 +31,7 @@ Headings are wrapped with :func:`flatsim.angles.wrap_angle`, to ``(-pi, pi]``.
 """
 
 from flatsim.angles import wrap_angle
-from flatsim.planning import optimal
+from flatsim.planning import models, optimal
 from flatsim.planning.heading_aware import CUSP_TOL, TIME_LAW, chain, rest_to_rest
 from flatsim.planning.limits import (
     QUANTITIES,
@@ -62,6 +65,7 @@ __all__ = [
     "eq47_matrix",
     "hermite",
     "min_duration",
+    "models",
     "optimal",
     "plan_between",
     "polynomial_coefficients",

@@ -73,6 +73,16 @@ class Model(Protocol):
 REST_STEP = 1e-3
 
 
+def model_names() -> list[str]:
+    """The robot models a scenario or an export may name: :func:`flatsim.models.names` where that
+    package exists, else ``["diffdrive"]`` (the dissertation's robot)."""
+    try:
+        from flatsim import models  # type: ignore[attr-defined,unused-ignore]
+    except ImportError:
+        return ["diffdrive"]
+    return list(models.names())
+
+
 def resolve(model: str | Model) -> Model:
     """The ``Model`` named ``model`` (:func:`flatsim.models.get`), or ``model`` itself."""
     if not isinstance(model, str):

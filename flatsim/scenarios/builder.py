@@ -9,7 +9,7 @@ from flatsim.scenarios.parse import from_mapping, shipped_mapping
 from flatsim.scenarios.types import Scenario, ScenarioError
 
 #: ``formation()`` keyword overrides that go into the ``[formation]`` table
-FORMATION_KEYS = frozenset({"l_phi", "flatness", "pid", "follow"})
+FORMATION_KEYS = frozenset({"l_phi", "flatness", "pid", "follow", "models"})
 #: ``formation()`` keyword overrides that replace top-level scenario fields
 TOP_KEYS = frozenset({"duration", "dt", "record_dt", "name", "params", "leader", "control", "safety_radius", "plant",
                       "perturbations"})
@@ -40,7 +40,9 @@ def formation(
     **overrides
         Top-level scenario fields (``duration``, ``dt``, ``record_dt``, ``name``, ``params``,
         ``leader``, ``control``, ``safety_radius``, ``plant``, ``perturbations``) or formation
-        fields (``l_phi``, ``flatness``, ``pid``, ``follow``: ``"pose"`` or ``"reference"``).
+        fields (``l_phi``, ``flatness``, ``pid``, ``follow``: ``"pose"`` or ``"reference"``,
+        ``models``: a robot model name for every follower or a list of one per follower,
+        e.g. ``models=["car", "trailer"]`` for a mixed team, simulated by :mod:`flatsim.sim.mixed`).
 
     Robots start at rest in formation around the leader's Table 4 start (the shipped
     ``thesis`` scenario supplies everything not given).

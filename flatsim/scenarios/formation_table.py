@@ -31,7 +31,9 @@ class Formation:
     ``topology``: a name of :func:`flatsim.formations.parents` or the parent index of each
     follower (0 = leader); ``l_phi``: explicit ``[l, phi]`` per follower (eq 27) instead
     of a shape; ``flatness`` and ``pid``: gains of every follower; ``follow``: ``"pose"`` or
-    ``"reference"`` for every follower (see :class:`flatsim.scenarios.Follower`).
+    ``"reference"`` for every follower (see :class:`flatsim.scenarios.Follower`); ``models``:
+    the robot model of every follower (a name) or of each (a list of ``n_followers`` names;
+    issue 16's mixed teams).
     """
 
     n_followers: int
@@ -40,6 +42,7 @@ class Formation:
     topology: str | list[Any] = "leader"
     l_phi: list[Any] | None = None
     follow: str = "pose"
+    models: str | list[str] = "diffdrive"
 
 
 def expand_formation(f: Table, leader_start: tuple[float, float, float]) -> list[dict[str, Any]]:
@@ -52,7 +55,12 @@ def expand_formation(f: Table, leader_start: tuple[float, float, float]) -> list
     flat = f.get("flatness", "any", default=DEFAULT_FLATNESS)
     pid = f.get("pid", "any", default=DEFAULT_PID)
     follow = f.choice("follow", FOLLOW_MODES, "follow mode", default_of(Formation, "follow"))
+    models = f.get("models", "any", default=default_of(Formation, "models"))
     f.done()
+    if isinstance(models, str):
+        models = [models] * n
+    if not isinstance(models, list) or len(models) != n:
+        raise f.fail("models", f"expected a model name or a list of {n} names (one per follower), got {models!r}")
     par = _parents(f, topology, n)
     if l_phi is not None:
         lp = np.array(_pairs(f, "l_phi", l_phi, n, "pairs [l, phi]"))
@@ -73,7 +81,7 @@ def expand_formation(f: Table, leader_start: tuple[float, float, float]) -> list
     return [
         {"name": names[i], "l": float(lp[i - 1, 0]), "phi": float(lp[i - 1, 1]),
          "start": [float(v) for v in starts[i - 1]], "parent": names[par[i - 1]], "flatness": flat, "pid": pid,
-         "follow": follow}
+         "follow": follow, **({"model": models[i - 1]} if models[i - 1] != "diffdrive" else {})}
         for i in range(1, n + 1)
     ]
 

@@ -129,9 +129,11 @@ def _followers(top: Table, leader: Leader, controllers: tuple[str, ...]) -> tupl
     needs_flat = "flatness" in controllers
     needs_pid = any(c.startswith("pid") for c in controllers)
     parent, follow = default_of(Follower, "parent"), default_of(Follower, "follow")  # once, not per follower
+    known_models = planning.models.model_names()
     followers = []
     for i, item in enumerate(raw):
         t = Table(item, f"{top.where}.followers[{i}]", ScenarioError)
+        robot_model = t.choice("model", known_models, "robot model", default_of(Follower, "model"))
         followers.append(Follower(
             name=check_name(t.get("name", "any", default=f"follower{i + 1}"), f"{t.where}.name", ScenarioError),
             l=t.get("l", "positive", required=True),
@@ -141,10 +143,25 @@ def _followers(top: Table, leader: Leader, controllers: tuple[str, ...]) -> tupl
             flatness=_gains(t, "flatness", FLATNESS_GAINS, needs_flat),
             pid=_gains(t, "pid", PID_GAINS, needs_pid),
             follow=t.choice("follow", FOLLOW_MODES, "follow mode", follow),
+            model=robot_model,
+            poles=_poles(t, robot_model),
         ))
         t.done()
     _check_names(followers)
     return tuple(followers)
+
+
+def _poles(t: Table, robot_model: str) -> tuple[float, ...]:
+    """``poles`` of a mixed-team follower: negative numbers, one per order of its relative degree."""
+    raw = t.get("poles", "any", default=[])
+    if not isinstance(raw, list) or not all(isinstance(p, int | float) and not isinstance(p, bool)
+                                            and math.isfinite(p) and p < 0 for p in raw):
+        raise t.fail("poles", f"expected a list of negative numbers, got {raw!r}")
+    if raw and robot_model != "diffdrive":
+        r = planning.models.resolve(robot_model).relative_degree
+        if len(raw) != r:
+            raise t.fail("poles", f"model {robot_model!r} has relative degree {r}: give {r} poles, got {len(raw)}")
+    return tuple(float(p) for p in raw)
 
 
 def _check_names(followers: list[Follower]) -> None:

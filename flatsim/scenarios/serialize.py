@@ -15,6 +15,7 @@ from dataclasses import fields
 from typing import Any
 
 from flatsim.scenarios.types import Follower, Leader, Perturbations, Scenario, TorqueLevel
+from flatsim.schema import default_of
 
 
 def value(v: Any) -> str:
@@ -78,6 +79,7 @@ def _follower(f: Follower) -> list[str]:
     items: list[tuple[str, Any]] = [("name", f.name), ("l", f.l), ("phi", f.phi), ("start", f.start),
                                     ("parent", f.parent), ("follow", f.follow)]
     items += [(g, getattr(f, g)) for g in ("flatness", "pid") if getattr(f, g)]
+    items += [(k, getattr(f, k)) for k in ("model", "poles") if getattr(f, k) != default_of(Follower, k)]
     return _lines(items)
 
 

@@ -47,6 +47,12 @@ class Follower:
     flatness: dict[str, float] = field(default_factory=dict)
     pid: dict[str, float] = field(default_factory=dict)
     follow: str = "pose"
+    #: the robot model (a name of ``flatsim.models.names()``); any other than ``"diffdrive"``
+    #: makes the team a mixed one, simulated by :mod:`flatsim.sim.mixed` (issue 16)
+    model: str = "diffdrive"
+    #: poles of the flat-output error dynamics of a mixed-team follower (``relative_degree`` of
+    #: them, negative; empty: :func:`flatsim.sim.mixed.default_poles`)
+    poles: tuple[float, ...] = ()
 
 
 #: what a follower's reference is built on (see :class:`Follower`)

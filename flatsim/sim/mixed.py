@@ -30,6 +30,8 @@ from flatsim.planning.models import Model, resolve
 
 if TYPE_CHECKING:
     from flatsim.planning import FlatTrajectory
+    from flatsim.scenarios import Scenario
+    from flatsim.sim.runner import Result
 
 
 def gains_from_poles(poles: Sequence[float]) -> FloatArray:
@@ -139,7 +141,7 @@ class Follower:
     """A follower of a mixed team: name, model, desired ``(l, phi)`` to the leader, poles, initial state."""
 
     name: str
-    model: str
+    model: str | Model
     l_phi: tuple[float, float]
     poles: tuple[float, ...]
     x0: tuple[float, ...] | None = None
@@ -259,3 +261,81 @@ def _start_on_reference(mod: Model, R: FloatArray, params: Any) -> FloatArray:
         jet[2:] = 0.0
     x0: FloatArray = np.asarray(mod.flat_to_state(jet, params), dtype=float)
     return x0
+
+
+def default_poles(relative_degree: int) -> tuple[float, ...]:
+    """Poles of a mixed-team follower that gives none: ``-1, -1.5, -2, ...`` (1/s), one per order."""
+    return tuple(-1.0 - 0.5 * k for k in range(relative_degree))
+
+
+def _start_at_pose(mod: Model, pose: npt.ArrayLike, params: Any) -> FloatArray:
+    """The model's state at (almost) rest with its flat output at ``pose[:2]`` heading ``pose[2]``."""
+    x, y, th = (float(v) for v in np.asarray(pose, dtype=float))
+    jet = np.zeros((mod.flat_order + 1, 2))
+    jet[0] = [x, y]
+    jet[1] = 1e-6 * np.array([np.cos(th), np.sin(th)])
+    state: FloatArray = np.asarray(mod.flat_to_state(jet, params), dtype=float)
+    return state
+
+
+def _heading_speed(mod: Model, states: FloatArray, positions: FloatArray, dt: float) -> FloatArray:
+    """``[theta, v]`` columns for the result layout: the state's ``theta`` and ``v`` where it has them
+    (else the direction and speed of the flat output, by finite differences)."""
+    names = list(mod.state_names)
+    vel = np.gradient(positions, dt, axis=0)
+    theta = states[:, names.index("theta")] if "theta" in names else np.arctan2(vel[:, 1], vel[:, 0])
+    v = states[:, names.index("v")] if "v" in names else np.linalg.norm(vel, axis=1)
+    return np.column_stack([theta, v])
+
+
+def run_scenario(sc: Scenario) -> Result:
+    """A scenario with robots other than the differential drive, as a runner ``Result``.
+
+    Called by :func:`flatsim.sim.run` when any follower's ``model`` is not ``"diffdrive"``:
+    the leader (a differential drive) on ``sc.leader``'s plan with its flatness gains, every
+    follower on the leader (``parent = "leader"``) with its ``(l, phi)``, model, ``poles``
+    (:func:`default_poles` when empty) and start pose, through :func:`simulate_team` at the
+    scenario's ``dt``. Only the ``flatness`` controller and the kinematic plant apply. The
+    result's ``states[robot]`` are ``[x, y, theta, v]`` of each flat output (the axle midpoint
+    of the body that carries it), so :mod:`flatsim.metrics`, the report and the figures read
+    a mixed team as any other; the full model states are in ``result.metrics["mixed"]``.
+    """
+    from flatsim.metrics import team_metrics
+    from flatsim.sim.references import plan_for
+    from flatsim.sim.runner import Result as RunnerResult
+
+    bad = [c for c in sc.controllers if c != "flatness"]
+    if bad:
+        raise ValueError(f"scenario.controllers: a mixed team (a robot model other than diffdrive) runs the "
+                         f"flatness controller only; remove {bad}")
+    if sc.plant != "kinematic":
+        raise ValueError("scenario.plant: a mixed team runs on the kinematic plant only")
+    followers, mods = [], {}
+    for i, f in enumerate(sc.followers):
+        if f.parent != "leader":
+            raise ValueError(f"scenario.followers[{i}].parent: a mixed-team follower follows the leader "
+                             f"(got {f.parent!r})")
+        mods[f.name] = mod = resolve(f.model)
+        followers.append(Follower(f.name, f.model, (f.l, f.phi), f.poles or default_poles(mod.relative_degree),
+                                  tuple(_start_at_pose(mod, f.start, None))))
+    plan = plan_for(sc)
+    x0 = [*sc.leader.start, 0.0]
+    team = simulate_team(plan, followers, leader_gains=sc.leader.flatness or None, leader_x0=x0,
+                         duration=sc.duration, dt=sc.dt, epsilon=sc.epsilon)
+    every = sc.record_every
+    t = team.time[::every]
+    states: dict[str, Any] = {"flatness": {}}
+    for name, xs in team.states.items():
+        if name == "leader":
+            states["flatness"][name] = xs[::every]
+            continue
+        cols = _heading_speed(mods[name], xs, team.positions[name], sc.dt)
+        states["flatness"][name] = np.column_stack([team.positions[name], cols])[::every]
+    refs = {"flatness": {k: v[::every] for k, v in team.references.items()}}
+    result = RunnerResult(sc, t, states, refs, {"flatness": {}}, plan)
+    for robot, arr in states["flatness"].items():
+        states.setdefault(robot, arr)
+    result.metrics = team_metrics(result)
+    result.metrics["mixed"] = {"models": team.models}
+    result.metrics["warnings"] = []
+    return result

@@ -107,6 +107,9 @@ def run(scenario: Scenario | str, backend: str = "casadi", compiled: bool | None
     sc = load_scenario(scenario) if isinstance(scenario, str) else scenario
     if backend not in BACKENDS:
         raise ValueError(f"backend: unknown backend {backend!r} (expected one of {BACKENDS})")
+    if any(f.model != "diffdrive" for f in sc.followers):  # issue 16: a mixed team (flatsim/sim/mixed.py)
+        from flatsim.sim.mixed import run_scenario
+        return run_scenario(sc)
     loop = ClosedLoop.of(sc)
     team = loop.team
     plan = plan_for(sc)
