@@ -198,3 +198,25 @@ def test_tracking_inputs_shapes_and_errors() -> None:
         tracking_inputs(CAR, state, ref[:, :3], np.ones(6))
     with pytest.raises(ValueError, match="gains: expected shape"):
         tracking_inputs(CAR, state, ref, np.ones(5))
+
+
+def test_python_control_plans_on_any_model() -> None:
+    """python-control's own point_to_point on the hand car's FlatSystem reaches the boundary
+    states it was given (moving at 0.5 m/s, away from rest) and its plan obeys the car's dynamics."""
+    from control import flatsys
+
+    from flatsim.interop import model_flatsys
+
+    sys = model_flatsys(CAR)
+    x0 = np.array([0.0, 0.0, 0.0, 0.5, 0.0, 0.0])
+    xf = np.array([3.0, 1.0, 0.2, 0.5, 0.0, 0.1])
+    flag = sys.forward(xf, np.array([0.0, 0.0]))
+    state, inputs = sys.reverse(flag)
+    assert state == pytest.approx(xf, abs=1e-12) and inputs == pytest.approx([0.0, 0.0], abs=1e-12)
+    plan = flatsys.point_to_point(sys, 6.0, x0, np.zeros(2), xf, np.zeros(2), basis=flatsys.PolyFamily(10))
+    t = np.linspace(0, 6.0, 301)
+    x, u = plan.eval(t)
+    assert x[:, 0] == pytest.approx(x0, abs=1e-8) and x[:, -1] == pytest.approx(xf, abs=1e-8)
+    rate = np.gradient(x, t, axis=1)
+    want = CAR.dynamics(x.T, u.T).T
+    assert np.max(np.abs(rate[:, 5:-5] - want[:, 5:-5])) < 1e-3  # finite differences of 0.02 s
