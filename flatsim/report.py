@@ -206,6 +206,8 @@ def render(result: Result, figures: list[tuple[str, str]], notes: list[str] | No
                   table6_verdict(result.metrics), ""]
     lines += ["## Metrics", "", *metrics_table(result.metrics), ""]
     lines += postprocess_lines(result.metrics)  # Table 4 at rest, leader on the torque plant
+    from flatsim.sim.mixed import report_lines  # issue 16: a mixed team's section (flatsim/sim/mixed.py)
+    lines += report_lines(result.metrics)
     if notes:
         lines += ["## Notes", "", *notes, ""]
     lines += ["## Figures", ""]

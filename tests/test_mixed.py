@@ -127,6 +127,11 @@ def test_a_scenario_naming_another_model_runs_through_the_mixed_runtime(monkeypa
         got, want = mixed_run.states[robot], plain.states[robot]
         assert got.shape == want.shape
         assert np.max(np.abs(got[:, :2] - want[:, :2])) < 1e-4, robot
+    from flatsim import report
+
+    text = report.render(mixed_run, [])
+    assert "## Mixed team" in text and "| follower1 | unicycle |" in text
+    assert "## Mixed team" not in report.render(plain, [])
     err = mixed_run.metrics["controllers"]["flatness"]["follower2"]["distance_error"]["max"]
     assert err == pytest.approx(plain.metrics["controllers"]["flatness"]["follower2"]["distance_error"]["max"],
                                 abs=1e-4)

@@ -339,3 +339,22 @@ def run_scenario(sc: Scenario) -> Result:
     result.metrics["mixed"] = {"models": team.models}
     result.metrics["warnings"] = []
     return result
+
+
+def report_lines(metrics: Mapping[str, Any]) -> list[str]:
+    """The REPORT.md section of a mixed team (empty for any other run): each robot's model and
+    its final formation errors (:mod:`flatsim.metrics`: measured minus desired, eq 27)."""
+    mixed_info = metrics.get("mixed")
+    if not mixed_info:
+        return []
+    robots = metrics.get("controllers", {}).get("flatness", {})
+    lines = ["## Mixed team", "",
+             "Each robot tracks with its own model's decoupling map (`flatsim/sim/mixed.py`, docs/SCENARIOS.md).", "",
+             "| robot | model | final distance error (m) | final bearing error (rad) |", "|---|---|---|---|"]
+    for name, kind in mixed_info["models"].items():
+        entry = robots.get(name, {})
+        dist = entry.get("distance_error", {}).get("final")
+        bear = entry.get("bearing_error", {}).get("final")
+        cells = ["-" if v is None else f"{v:.3g}" for v in (dist, bear)]
+        lines.append(f"| {name} | {kind} | {cells[0]} | {cells[1]} |")
+    return [*lines, ""]
