@@ -104,7 +104,7 @@ def test_position_errors_decay_at_the_slowest_pole(run) -> None:
         assert math.exp(-2.0) * 0.9 < ratio < math.exp(-2.0) * 1.1
 
 
-def test_a_scenario_naming_another_model_runs_through_the_mixed_runtime(monkeypatch) -> None:
+def test_a_scenario_naming_another_model_runs_through_the_mixed_runtime(monkeypatch, tmp_path) -> None:
     """``scenarios.formation(..., models=[...])`` with a model other than diffdrive goes to
     flatsim.sim.mixed from ``simulate.run``. With the eq 37 unicycle as that model and the
     default poles (-1, -1.5), i.e. rho0 = 1.5 and rho1 = 2.5, the followers move as the
@@ -127,8 +127,11 @@ def test_a_scenario_naming_another_model_runs_through_the_mixed_runtime(monkeypa
         got, want = mixed_run.states[robot], plain.states[robot]
         assert got.shape == want.shape
         assert np.max(np.abs(got[:, :2] - want[:, :2])) < 1e-4, robot
-    from flatsim import report
+    from flatsim import report, results
 
+    results.save(mixed_run, tmp_path / "mixed", figures=False, animation=False)  # the result folder as any run's
+    assert sorted(p.name for p in (tmp_path / "mixed").iterdir()) == ["REPORT.md", "metrics.json", "timeseries.npz"]
+    assert mixed_run.inputs["flatness"]["follower1"].shape == (len(mixed_run.time), 2)
     text = report.render(mixed_run, [])
     assert "## Mixed team" in text and "| follower1 | unicycle |" in text
     assert "## Mixed team" not in report.render(plain, [])

@@ -134,6 +134,8 @@ class TeamRun:
     references: dict[str, FloatArray]
     leader_pose: FloatArray
     l_phi: dict[str, FloatArray]
+    #: applied inputs: the leader's ``[v, omega]``, each follower's model inputs
+    inputs: dict[str, FloatArray]
 
 
 @dataclass(frozen=True)
@@ -229,19 +231,25 @@ def simulate_team(plan: FlatTrajectory, followers: Sequence[Follower], *,
     references = {"leader": np.stack([_leader_rows(plan, float(t))[0] for t in times])}
     names = {"leader": "diffdrive"}
     l_phi: dict[str, FloatArray] = {}
-    ref_hist = [[] for _ in followers]  # type: list[list[FloatArray]]
+    ref_hist: list[list[FloatArray]] = [[] for _ in followers]
+    in_hist: list[list[FloatArray]] = [[] for _ in range(len(followers) + 1)]
     for k, t in enumerate(times):
-        _, jet, hj = leader(float(t), hist[k, :4])
+        lrate, jet, hj = leader(float(t), hist[k, :4])
+        in_hist[0].append(np.array([hist[k, 3], lrate[2]]))  # the unicycle's applied [v, omega]
         for i, R in enumerate(refs(jet, hj)):
             ref_hist[i].append(R[0])
+            x = hist[k, offsets[i]:offsets[i + 1]]
+            in_hist[i + 1].append(tracking_inputs(mods[i], x, R, fgains[i], fparams[i]))
+    inputs = {"leader": np.array(in_hist[0])}
     for i, (f, mod) in enumerate(zip(followers, mods, strict=True)):
         xs = hist[:, offsets[i]:offsets[i + 1]]
         states[f.name] = xs
         positions[f.name] = np.asarray(mod.state_to_flat(xs, fparams[i]), dtype=float)
         references[f.name] = np.array(ref_hist[i])
+        inputs[f.name] = np.array(in_hist[i + 1])
         names[f.name] = mod.name
         l_phi[f.name] = model.formation_measure(hist[:, :3], positions[f.name])
-    return TeamRun(times, names, states, positions, references, hist[:, :3].copy(), l_phi)
+    return TeamRun(times, names, states, positions, references, hist[:, :3].copy(), l_phi, inputs)
 
 
 def _start_on_reference(mod: Model, R: FloatArray, params: Any) -> FloatArray:
@@ -332,7 +340,8 @@ def run_scenario(sc: Scenario) -> Result:
         cols = _heading_speed(mods[name], xs, team.positions[name], sc.dt)
         states["flatness"][name] = np.column_stack([team.positions[name], cols])[::every]
     refs = {"flatness": {k: v[::every] for k, v in team.references.items()}}
-    result = RunnerResult(sc, t, states, refs, {"flatness": {}}, plan)
+    inputs = {"flatness": {k: v[::every] for k, v in team.inputs.items()}}
+    result = RunnerResult(sc, t, states, refs, inputs, plan)
     for robot, arr in states["flatness"].items():
         states.setdefault(robot, arr)
     result.metrics = team_metrics(result)
