@@ -44,6 +44,24 @@ class HandCar:
     flat_order: int = 3
     relative_degree: int = 3
     limits: dict[str, float] = field(default_factory=lambda: {"delta": 0.7})
+    param_names: tuple[str, ...] = ("L",)
+    default_params: dict[str, float] = field(default_factory=lambda: {"L": 0.5})
+
+    def casadi_functions(self):
+        """``flat_to_state`` and ``flat_to_input`` as CasADi Functions (the formulas of the NumPy maps)."""
+        import casadi as ca
+
+        jet, p = ca.SX.sym("flat", 4, 2), ca.SX.sym("params", 1)
+        f1, f2, f3 = jet[1, :], jet[2, :], jet[3, :]
+        v = ca.sqrt(f1[0] ** 2 + f1[1] ** 2)
+        c12, c13 = f1[0] * f2[1] - f1[1] * f2[0], f1[0] * f3[1] - f1[1] * f3[0]
+        d12 = f1[0] * f2[0] + f1[1] * f2[1]
+        kappa, kappa_dot = c12 / v**3, c13 / v**3 - 3 * c12 * d12 / v**5
+        state = ca.vertcat(jet[0, 0], jet[0, 1], ca.atan2(f1[1], f1[0]), v, d12 / v, ca.atan(p[0] * kappa))
+        jerk = (f2[0] ** 2 + f2[1] ** 2 + f1[0] * f3[0] + f1[1] * f3[1]) / v - d12**2 / v**3
+        inputs = ca.vertcat(jerk, p[0] * kappa_dot / (1 + (p[0] * kappa) ** 2))
+        return {"hand_car_flat_to_state": ca.Function("hand_car_flat_to_state", [jet, p], [state]),
+                "hand_car_flat_to_input": ca.Function("hand_car_flat_to_input", [jet, p], [inputs])}
 
     def dynamics(self, s, u, params=None):
         s, u = np.asarray(s, float), np.asarray(u, float)
@@ -220,3 +238,17 @@ def test_python_control_plans_on_any_model() -> None:
     rate = np.gradient(x, t, axis=1)
     want = CAR.dynamics(x.T, u.T).T
     assert np.max(np.abs(rate[:, 5:-5] - want[:, 5:-5])) < 1e-3  # finite differences of 0.02 s
+
+
+def test_optimal_plan_of_any_model_meets_its_limits_and_the_rest_poses() -> None:
+    """A jerk-optimal car move of 3.16 m in 10 s peaks near 1.875 * 3.16 / 10 = 0.59 m/s unconstrained,
+    so a 0.45 m/s bound is active: the optimal plan peaks just below it, starting and ending at rest
+    with the requested headings."""
+    from flatsim.planning.optimal_models import plan_model
+
+    traj = plan_model(CAR, (0, 0, 0), (3, 1, 0), 10.0, limits={"v": 0.45})
+    state, _ = model_states(CAR, traj, [0.0, 10.0])
+    assert state[:, :3] == pytest.approx(np.array([[0, 0, 0], [3, 1, 0]]), abs=1e-9)
+    assert state[:, 3] == pytest.approx([0, 0], abs=1e-9)
+    report = check_model_limits(CAR, traj, limits={"v": 0.45})
+    assert 0.44 < report.peaks["v"].value <= 0.45 and report.ok

@@ -69,6 +69,8 @@ class Model(Protocol):
 
     def decouple(self, state: Any, w: Any, params: Any = None) -> Any: ...
 
+    def casadi_functions(self) -> dict[str, Any]: ...
+
 #: the Richardson step at a rest, as a fraction of the duration
 REST_STEP = 1e-3
 

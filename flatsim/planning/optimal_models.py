@@ -1,0 +1,147 @@
+"""Optimal rest-to-rest plans for any model of :mod:`flatsim.models` (CasADi ``Opti`` + IPOPT).
+
+The construction of :mod:`flatsim.planning.optimal` (one Bernstein polynomial of degree
+``N`` in ``tau = t / T``; rest and the requested headings at both ends by construction of
+the first and last six control points; a jerk or snap cost, exact by Gauss-Legendre
+quadrature; circular obstacles on a dense grid), with the limits of the model: bounds on the
+magnitude of any state or input by name (``{"v": 0.5, "delta_dot": 0.8}``), imposed on the
+constraint grid through the model's generated CasADi maps ``<model>_flat_to_state`` and
+``<model>_flat_to_input`` (jet rows ``F .. F^(K)``). After the solve the plan is checked
+on a grid ten times denser with :func:`flatsim.planning.models.check_model_limits` (the
+NumPy maps, the model's own limits such as the steering angle included); a violation
+doubles the grid and the margin and solves again.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Mapping
+
+import numpy as np
+from numpy.typing import ArrayLike
+
+from flatsim.planning._common import FloatArray, as_pose, check_duration
+from flatsim.planning.heading_aware import rest_to_rest
+from flatsim.planning.models import Model, _bounds, check_model_limits, resolve
+from flatsim.planning.optimal import (
+    COSTS,
+    OBSTACLE_FACTOR,
+    Obstacles,
+    _derivative_matrices,
+    _obstacles,
+    _push_out_of_obstacles,
+    _structure,
+    constraint_grid,
+    trajectory_from_points,
+)
+from flatsim.planning.trajectory import FlatTrajectory
+
+
+def _param_vector(m: Model, params: Mapping[str, float] | None) -> FloatArray:
+    names = tuple(getattr(m, "param_names", ()))
+    values = dict(getattr(m, "default_params", {}) or {}) | dict(params or {})
+    return np.array([float(values[k]) for k in names])
+
+
+def plan_model(model: str | Model, start: ArrayLike, goal: ArrayLike, duration: float,
+               params: Mapping[str, float] | None = None, *, limits: Mapping[str, float] | None = None,
+               obstacles: Obstacles = (), cost: str = "jerk", degree: int = 15, grid: int = 40,
+               margin: float = 0.01, max_attempts: int = 4) -> FlatTrajectory:
+    """Optimal rest-to-rest plan of ``model`` (forward gear) meeting ``limits`` and clearing ``obstacles``.
+
+    Parameters
+    ----------
+    model : str or Model
+    start, goal : poses ``(x, y, theta)`` of the flat output and its body's heading, met exactly.
+    duration : float
+    params : dict, optional
+        Model parameters by ``param_names`` (default ``default_params``).
+    limits : mapping, optional
+        Bounds on state or input magnitudes by name, imposed in the optimisation; the model's
+        own ``limits`` (and these) are checked after it.
+    obstacles : sequence of (x, y, radius)
+    cost : {"jerk", "snap"}
+
+    Raises
+    ------
+    ValueError
+        Bad input, no feasible plan, or a plan that still violates a limit after ``max_attempts``.
+    """
+    import casadi as ca
+
+    m = resolve(model)
+    p0, p1 = as_pose("start", start), as_pose("goal", goal)
+    T = check_duration(duration)
+    if cost not in COSTS:
+        raise ValueError(f"cost must be one of {COSTS}, got {cost!r}")
+    bounds = _bounds(m, limits)
+    names = list(m.state_names) + list(m.input_names)
+    imposed = {k: v for k, v in bounds.items() if k in names}
+    obs = _obstacles(obstacles)
+    pvec = _param_vector(m, params)
+    funcs = m.casadi_functions()
+    to_state, to_input = funcs[f"{m.name}_flat_to_state"], funcs[f"{m.name}_flat_to_input"]
+    K = m.flat_order
+    guess = rest_to_rest(p0, p1, T, direction="forward")
+    N = degree
+    A, b, n_free = _structure(p0, p1, 1, N)
+    heads = [2 * n_free, 2 * n_free + 3]
+    alpha_min = 1e-3 * float(np.linalg.norm(p1[:2] - p0[:2]))
+    fit_tau = np.linspace(0, 1, 8 * N)
+    B0k = np.kron(_derivative_matrices(N, fit_tau, [0])[0], np.eye(2))
+    target = guess.eval(fit_tau * T, order=0)[:, 0].reshape(-1)
+    z0 = np.asarray(np.linalg.lstsq(B0k @ A, target - B0k @ b, rcond=None)[0], dtype=float)
+    z0[heads] = np.maximum(z0[heads], 10 * alpha_min)
+    z0 = _push_out_of_obstacles(z0, n_free, obs, p0, p1)
+    xq, wq = np.polynomial.legendre.leggauss(N)
+    order = 3 if cost == "jerk" else 4
+    Dq = _derivative_matrices(N, (xq + 1) / 2, [order])[0]
+    jet_sym = ca.SX.sym("jet", K + 1, 2)
+    args = [jet_sym, ca.DM(pvec)] if to_state.n_in() > 1 else [jet_sym]
+    point = ca.Function("point", [jet_sym], [ca.vertcat(to_state(*args), to_input(*args))])
+    rows = {k: names.index(k) for k in imposed}
+    mrg, attempt = margin, 0
+    while True:
+        attempt += 1
+        D = _derivative_matrices(N, constraint_grid(grid), list(range(K + 1)))
+        opti = ca.Opti()
+        z = opti.variable(len(z0))
+        P = ca.reshape(ca.mtimes(ca.DM(A), z) + ca.DM(b), 2, N + 1).T
+        jets = [ca.mtimes(ca.DM(Dk), P) / T**k for k, Dk in enumerate(D)]
+        for i in range(jets[0].size1()):
+            out = point(ca.vertcat(*[J[i, :] for J in jets]))
+            for k, row in rows.items():
+                opti.subject_to(opti.bounded(-imposed[k] * (1 - mrg), out[row], imposed[k] * (1 - mrg)))
+        if len(obs):
+            tau_obs = np.arange(1, OBSTACLE_FACTOR * grid + 1) / (OBSTACLE_FACTOR * grid + 1)
+            pos = ca.mtimes(ca.DM(_derivative_matrices(N, tau_obs, [0])[0]), P)
+            for cx, cy, r in obs:
+                opti.subject_to((pos[:, 0] - cx) ** 2 + (pos[:, 1] - cy) ** 2 >= (r * (1 + mrg)) ** 2)
+        for i in heads:
+            opti.subject_to(z[i] >= alpha_min)
+        Gq = ca.mtimes(ca.DM(Dq), P)
+        J = ca.sum1(ca.DM(wq / 2) * ca.sum2(Gq**2)) / T ** (2 * order - 1)
+        J0 = float(ca.Function("J", [z], [J])(z0))
+        opti.minimize(J / max(J0, 1e-300))
+        opti.set_initial(z, z0)
+        opti.solver("ipopt", {"ipopt.print_level": 0, "print_time": False, "ipopt.sb": "yes", "ipopt.tol": 1e-9})
+        try:
+            sol = opti.solve()
+        except RuntimeError:
+            raise ValueError(f"limits/obstacles: IPOPT found no feasible plan of {m.name} in {T} s; relax the "
+                             "limits, lengthen the duration (planning.models.min_duration_model) or move the "
+                             "obstacles") from None
+        zs = np.array(sol.value(z)).reshape(-1)
+        traj = trajectory_from_points((A @ zs + b).reshape(N + 1, 2), T, 1)
+        report = check_model_limits(m, traj, params, limits)
+        t = np.linspace(0, T, 10 * OBSTACLE_FACTOR * grid + 1)
+        pos_t = traj.eval(t, order=0)[:, 0]
+        clear = all(float(np.min(np.hypot(pos_t[:, 0] - cx, pos_t[:, 1] - cy))) >= r for cx, cy, r in obs)
+        if report.ok and clear:
+            return traj
+        if attempt >= max_attempts:
+            worst = report.worst
+            raise ValueError(f"limits.{worst[0]}: the optimal plan still reaches {worst[1]:.4g} of its bound after "
+                             f"{max_attempts} attempts (the model's limits not imposed by name are checked only)")
+        grid, mrg = 2 * grid, max(2 * mrg, 0.005)
+        z0 = zs if math.isfinite(float(np.sum(zs))) else z0
