@@ -23,7 +23,8 @@ Modules, one concept each
     Optimal rest-to-rest plans with CasADi + IPOPT (``optimal.plan``, ``optimal.solve``).
 :mod:`~flatsim.planning.models`
     The same for any robot model of :mod:`flatsim.models` (``plan_rest_to_rest``,
-    ``model_states``, ``check_model_limits``, ``min_duration_model``).
+    ``model_states``, ``check_model_limits``, ``min_duration_model``);
+    :mod:`~flatsim.planning.optimal_models` its optimal plans (``plan_model``).
 :mod:`~flatsim.planning.registry`
     :data:`PLANNERS`, the one registry of leader planners, and :func:`plan_between`.
 
