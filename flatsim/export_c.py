@@ -31,6 +31,8 @@ from flatsim import io
 if TYPE_CHECKING:
     import casadi as ca
 
+    from flatsim.planning.models import Model
+
 #: files an export directory may hold (what :func:`export_c` writes); anything else is the user's
 EXPORT_FILES = re.compile(r"[A-Za-z0-9_]+\.(c|h)|README\.md")
 #: regularisation speed of ``1/v`` in the example call (m/s, the default ``control.epsilon``)
@@ -39,9 +41,21 @@ EXAMPLE_EPSILON = 0.01
 
 def known_models() -> list[str]:
     """The models that can be exported (:func:`flatsim.planning.models.model_names`)."""
-    from flatsim.planning.models import model_names
-
     return model_names()
+
+
+def model_names() -> list[str]:
+    """:func:`flatsim.planning.models.model_names` (imported on use: the CLI starts without NumPy)."""
+    from flatsim.planning.models import model_names as names
+
+    return names()
+
+
+def resolve(model: str | Model) -> Model:
+    """:func:`flatsim.planning.models.resolve`, imported on use."""
+    from flatsim.planning.models import resolve as find
+
+    return find(model)
 
 
 def _check_model(name: object) -> str:
@@ -57,7 +71,7 @@ def _renamed(ca_mod: Any, name: str, f: ca.Function) -> ca.Function:
     return ca_mod.Function(name, sx, f.call(sx), f.name_in(), f.name_out())
 
 
-def model_functions(model: str) -> dict[str, ca.Function]:
+def model_functions(model: str | Model) -> dict[str, ca.Function]:
     """``{C name: casadi.Function}`` of every generated map of ``model``, named ``"<model>_<map>"``.
 
     From ``flatsim.models.get(model).casadi_functions()`` where that package exists; the
@@ -71,15 +85,14 @@ def model_functions(model: str) -> dict[str, ca.Function]:
     """
     import casadi as ca_mod
 
+    if not isinstance(model, str):
+        return {f.name(): f for f in model.casadi_functions().values()}
     model = _check_model(model)
-    try:
-        from flatsim import models
-    except ImportError:
+    if model == "diffdrive" and model_names() == ["diffdrive"]:  # before flatsim.models: the generated maps
         from flatsim import model as dd
 
         return {f"diffdrive_{k}": _renamed(ca_mod, f"diffdrive_{k}", f) for k, f in dd.casadi_functions().items()}
-    funcs = models.get(model).casadi_functions()
-    return {f.name(): f for f in funcs.values()}
+    return {f.name(): f for f in resolve(model).casadi_functions().values()}
 
 
 def _diffdrive_tracking(ca_mod: Any) -> ca.Function:
@@ -100,12 +113,14 @@ def _diffdrive_tracking(ca_mod: Any) -> ca.Function:
                            ["state", "ref", "gains", "epsilon"], ["commands"])
 
 
-def _generic_tracking(ca_mod: Any, model: str, funcs: dict[str, ca.Function]) -> ca.Function:
+def _generic_tracking(ca_mod: Any, m: Model, funcs: dict[str, ca.Function]) -> ca.Function:
     """``inputs = decouple(state, w)`` with ``w = F_ref^(r) + sum_k K_k (F_ref^(k) - F^(k))``
     (the gain structure of eqs 51-52 extended to relative degree ``r``), as an SX Function."""
-    from flatsim import models
-
-    m = models.get(model)
+    model = m.name
+    missing = [k for k in (f"{model}_state_to_jet", f"{model}_decouple") if k not in funcs]
+    if missing:
+        raise ValueError(f"--model: {model} has no generated {' or '.join(missing)}, which its tracking controller "
+                         "needs")
     r = m.relative_degree
     to_jet, decouple = funcs[f"{model}_state_to_jet"], funcs[f"{model}_decouple"]
     state = ca_mod.SX.sym("state", len(m.state_names))
@@ -119,7 +134,7 @@ def _generic_tracking(ca_mod: Any, model: str, funcs: dict[str, ca.Function]) ->
                            ["state", "ref", "gains", "params"], ["commands"])
 
 
-def tracking_function(model: str) -> ca.Function:
+def tracking_function(model: str | Model) -> ca.Function:
     """``<model>_tracking``: the closed-loop flatness tracking controller of one robot.
 
     - ``diffdrive``: ``(state[4] = [x, y, theta, v], ref[3x2] = F_ref, F_ref', F_ref'',
@@ -134,9 +149,10 @@ def tracking_function(model: str) -> ca.Function:
     """
     import casadi as ca_mod
 
-    model = _check_model(model)
-    if model == "diffdrive":
-        return _diffdrive_tracking(ca_mod)
+    if isinstance(model, str):
+        if _check_model(model) == "diffdrive":
+            return _diffdrive_tracking(ca_mod)
+        model = resolve(model)
     return _generic_tracking(ca_mod, model, model_functions(model))
 
 
@@ -149,7 +165,7 @@ def _c_array(values: Sequence[float]) -> str:
     return "{" + ", ".join(repr(float(v)) for v in values) + "}"
 
 
-def example_inputs(model: str, f: ca.Function) -> list[list[float]]:
+def example_inputs(model: str | Model, f: ca.Function) -> list[list[float]]:
     """The inputs of the example call of ``<model>_tracking``, flattened column-major.
 
     A robot 5 cm behind and 2 cm beside a reference that moves at 0.5 m/s along x with a
@@ -169,22 +185,23 @@ def example_inputs(model: str, f: ca.Function) -> list[list[float]]:
     gains = np.concatenate([poly, poly])
     n_state = f.size_in(0)[0]
     state = np.zeros(n_state)
-    state[3 if n_state > 3 else -1] = 0.5  # moving at the reference speed
+    names = ["x", "y", "theta", "v"] if model == "diffdrive" else list(resolve(model).state_names)
+    if "v" in names:
+        state[names.index("v")] = 0.5  # moving at the reference speed
     last: list[float]
     if model == "diffdrive":
         last = [EXAMPLE_EPSILON]
     else:
-        from flatsim import models
-
-        m = models.get(model)
+        m = resolve(model)
         last = [float(m.default_params[k]) for k in m.param_names]
     return [list(state), list(ref.T.reshape(-1)), list(gains), last]
 
 
-def example_source(model: str, f: ca.Function) -> str:
+def example_source(m: str | Model, f: ca.Function) -> str:
     """``example.c``: one call of ``<model>_tracking`` through the documented convention."""
+    model = m if isinstance(m, str) else m.name
     name = f.name()
-    ins = example_inputs(model, f)
+    ins = example_inputs(m, f)
     decl = "\n".join(f"  const casadi_real {f.name_in(i)}[{len(v)}] = {_c_array(v)};" for i, v in enumerate(ins))
     args = ", ".join(f.name_in(i) for i in range(f.n_in()))
     n_out = f.size_out(0)[0]
@@ -291,15 +308,16 @@ def readme(model: str, functions: Sequence[ca.Function], example: str) -> str:
     return "\n".join(lines)
 
 
-def _write(model: str, stage: Path) -> list[str]:
+def _write(m: str | Model, stage: Path) -> list[str]:
     import casadi as ca_mod
 
-    functions = [*model_functions(model).values(), tracking_function(model)]
+    model = m if isinstance(m, str) else m.name
+    functions = [*model_functions(m).values(), tracking_function(m)]
     gen = ca_mod.CodeGenerator(f"{model}.c", {"with_header": True, "casadi_real": "double", "main": False})
     for f in functions:
         gen.add(f)
     gen.generate(str(stage) + "/")
-    example = example_source(model, functions[-1])
+    example = example_source(m, functions[-1])
     (stage / "example.c").write_text(example, encoding="utf-8")
     (stage / "README.md").write_text(readme(model, functions, example), encoding="utf-8")
     return [f"{model}.c", f"{model}.h", "example.c", "README.md"]
@@ -318,12 +336,19 @@ def _check_out(out: str | Path, flag: str) -> Path:
 
 
 def export_c(model: str, out: str | Path) -> list[Path]:
+    """Write the C export of the model named ``model`` into directory ``out``; see :func:`export_model`."""
+    return export_model(_check_model(model), out)
+
+
+def export_model(model: str | Model, out: str | Path) -> list[Path]:
     """Write the C export of ``model`` into directory ``out`` (replaced as a whole); the written paths.
 
     Parameters
     ----------
-    model : str
-        A name of :func:`known_models` (``"diffdrive"``, ...).
+    model : str or Model
+        A name of :func:`known_models` (``"diffdrive"``, ...), or a model object with the
+        interface of :class:`flatsim.planning.models.Model` (``casadi_functions`` with
+        ``<name>_state_to_jet`` and ``<name>_decouple``).
     out : str or Path
         The export directory: new, or one holding only files of an earlier export.
 
@@ -332,7 +357,8 @@ def export_c(model: str, out: str | Path) -> list[Path]:
     ValueError
         One line naming ``--model`` (unknown model) or ``--out`` (unusable directory).
     """
-    model = _check_model(model)
+    if isinstance(model, str):
+        _check_model(model)
     target = _check_out(out, "--out")
     with io.output_lock(target, "--out"):
         io.clean_stale(target)

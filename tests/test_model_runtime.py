@@ -60,8 +60,16 @@ class HandCar:
         state = ca.vertcat(jet[0, 0], jet[0, 1], ca.atan2(f1[1], f1[0]), v, d12 / v, ca.atan(p[0] * kappa))
         jerk = (f2[0] ** 2 + f2[1] ** 2 + f1[0] * f3[0] + f1[1] * f3[1]) / v - d12**2 / v**3
         inputs = ca.vertcat(jerk, p[0] * kappa_dot / (1 + (p[0] * kappa) ** 2))
-        return {"hand_car_flat_to_state": ca.Function("hand_car_flat_to_state", [jet, p], [state]),
-                "hand_car_flat_to_input": ca.Function("hand_car_flat_to_input", [jet, p], [inputs])}
+        x, u, w = ca.SX.sym("state", 6), ca.SX.sym("inputs", 2), ca.SX.sym("w", 2)
+        th, sp, a, d = x[2], x[3], x[4], x[5]
+        k = ca.tan(d) / p[0]
+        h, n = ca.vertcat(ca.cos(th), ca.sin(th)), ca.vertcat(-ca.sin(th), ca.cos(th))
+        jet_x = ca.horzcat(x[:2], sp * h, a * h + sp**2 * k * n).T
+        rates = ca.vertcat(sp * ca.cos(th), sp * ca.sin(th), sp * k, a, u[0], u[1])
+        dec = ca.vertcat(ca.dot(h, w) + sp**3 * k**2, (ca.dot(n, w) - 3 * sp * a * k) * p[0] * ca.cos(d) ** 2 / sp**2)
+        fns = [("flat_to_state", [jet, p], state), ("flat_to_input", [jet, p], inputs),
+               ("dynamics", [x, u, p], rates), ("state_to_jet", [x, p], jet_x), ("decouple", [x, w, p], dec)]
+        return {f"hand_car_{name}": ca.Function(f"hand_car_{name}", args, [out]) for name, args, out in fns}
 
     def dynamics(self, s, u, params=None):
         s, u = np.asarray(s, float), np.asarray(u, float)
@@ -252,3 +260,51 @@ def test_optimal_plan_of_any_model_meets_its_limits_and_the_rest_poses() -> None
     assert state[:, 3] == pytest.approx([0, 0], abs=1e-9)
     report = check_model_limits(CAR, traj, limits={"v": 0.45})
     assert 0.44 < report.peaks["v"].value <= 0.45 and report.ok
+
+
+def test_generic_export_compiles_and_matches_the_python_maps(tmp_path) -> None:
+    """export-c's path for any model: the hand car's maps and its tracking controller, compiled
+    with the system compiler, against its NumPy maps and :func:`tracking_inputs` to 1e-12."""
+    import subprocess
+
+    import casadi as ca
+
+    from flatsim.export_c import export_model
+
+    written = export_model(CAR, tmp_path / "c")
+    assert sorted(p.name for p in written) == ["README.md", "example.c", "hand_car.c", "hand_car.h"]
+    lib = tmp_path / "libhand_car.so"
+    subprocess.run(["cc", "-shared", "-fPIC", "-O2", str(tmp_path / "c" / "hand_car.c"), "-o", str(lib), "-lm"],
+                   check=True, timeout=300)
+    rng = np.random.default_rng(7)
+    n = 30
+    jet = rng.uniform(-1, 1, (n, 4, 2))
+    jet[:, 1] += np.array([1.5, 0.0])
+    state = CAR.flat_to_state(jet)
+    w = rng.uniform(-1, 1, (n, 2))
+    ref = rng.uniform(-1, 1, (n, 4, 2))
+    gains = rng.uniform(0.5, 10, (n, 6))
+    L = np.array([CAR.L])
+    u = rng.uniform(-1, 1, (n, 2))
+    want = {"hand_car_flat_to_state": (CAR.flat_to_state(jet), lambda k: (jet[k], L)),
+            "hand_car_flat_to_input": (CAR.flat_to_input(jet), lambda k: (jet[k], L)),
+            "hand_car_dynamics": (CAR.dynamics(state, u), lambda k: (state[k], u[k], L)),
+            "hand_car_state_to_jet": (CAR.state_to_jet(state), lambda k: (state[k], L)),
+            "hand_car_decouple": (CAR.decouple(state, w), lambda k: (state[k], w[k], L)),
+            "hand_car_tracking": (tracking_inputs(CAR, state, ref, gains), lambda k: (state[k], ref[k], gains[k], L))}
+    for name, (values, args) in want.items():
+        f = ca.external(name, str(lib))
+        for k in range(n):
+            got = np.asarray(f(*args(k))).reshape(values[k].shape)
+            assert np.max(np.abs(got - values[k])) <= 1e-12 * max(1.0, float(np.max(np.abs(values[k])))), name
+    done = subprocess.run(["cc", "-std=c99", "-Wall", "-Werror", str(tmp_path / "c" / "example.c"),
+                           str(tmp_path / "c" / "hand_car.c"), "-o", str(tmp_path / "ex"), "-lm"], capture_output=True,
+                          text=True, timeout=300)
+    assert done.returncode == 0, done.stderr
+    out = subprocess.run([str(tmp_path / "ex")], capture_output=True, text=True, timeout=60, check=True).stdout
+    # the example: at the origin heading x at v = 0.5, reference 5 cm ahead, 2 cm aside, F_ref' = (0.5, 0),
+    # F_ref'' = (0, 0.05), F_ref^(3) = 0; gains of (s+2)(s+3)(s+4) = s^3 + 9 s^2 + 26 s + 24 per axis:
+    # w = (24 * 0.05, 24 * 0.02 + 9 * 0.05) = (1.2, 0.93); j = w_x, delta_dot = w_y L / v^2 (delta = a = 0)
+    j, delta_dot = (float(v) for v in out.split())
+    assert j == pytest.approx(1.2, rel=1e-14)
+    assert delta_dot == pytest.approx((24 * 0.02 + 9 * 0.05) * CAR.L / 0.25, rel=1e-14)

@@ -51,6 +51,8 @@ class Model(Protocol):
     name: str
     state_names: tuple[str, ...]
     input_names: tuple[str, ...]
+    param_names: tuple[str, ...]
+    default_params: dict[str, float]
     flat_order: int
     relative_degree: int
     limits: dict[str, float]
