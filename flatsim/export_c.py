@@ -114,8 +114,14 @@ def _diffdrive_tracking(ca_mod: Any) -> ca.Function:
 
 
 def _generic_tracking(ca_mod: Any, m: Model, funcs: dict[str, ca.Function]) -> ca.Function:
-    """``inputs = decouple(state, w)`` with ``w = F_ref^(r) + sum_k K_k (F_ref^(k) - F^(k))``
-    (the gain structure of eqs 51-52 extended to relative degree ``r``), as an SX Function."""
+    """``commands = decouple(state, w)`` with ``w = F_ref^(r) + sum_k K_k (F_ref^(k) - F^(k))``
+    (the gain structure of eqs 51-52 extended to relative degree ``r``), as an SX Function.
+
+    ``state`` is what ``<model>_state_to_jet`` takes (the tracking state: the model state and
+    its dynamic extension); an ``epsilon`` input appears where ``<model>_decouple`` has one (the
+    rest regularisation); a second output ``inputs`` (the model's own inputs) where the model
+    has ``<model>_plant_input``.
+    """
     model = m.name
     missing = [k for k in (f"{model}_state_to_jet", f"{model}_decouple") if k not in funcs]
     if missing:
@@ -123,15 +129,23 @@ def _generic_tracking(ca_mod: Any, m: Model, funcs: dict[str, ca.Function]) -> c
                          "needs")
     r = m.relative_degree
     to_jet, decouple = funcs[f"{model}_state_to_jet"], funcs[f"{model}_decouple"]
-    state = ca_mod.SX.sym("state", len(m.state_names))
+    state = ca_mod.SX.sym("state", to_jet.size_in(0)[0])
     ref = ca_mod.SX.sym("ref", r + 1, 2)
     gains = ca_mod.SX.sym("gains", 2 * r)
-    params = ca_mod.SX.sym("params", len(m.param_names))
+    eps = ca_mod.SX.sym("epsilon", 1)
+    params = ca_mod.SX.sym("params", to_jet.size_in(1)[0])
     jet = to_jet(state, params)
     w = ca_mod.vertcat(*[ref[r, i] + sum(gains[i * r + k] * (ref[k, i] - jet[k, i]) for k in range(r))
                          for i in range(2)])
-    return ca_mod.Function(f"{model}_tracking", [state, ref, gains, params], [decouple(state, w, params)],
-                           ["state", "ref", "gains", "params"], ["commands"])
+    with_eps = decouple.n_in() == 4
+    commands = decouple(state, w, eps, params) if with_eps else decouple(state, w, params)
+    ins, in_names = ([state, ref, gains, eps, params], ["state", "ref", "gains", "epsilon", "params"]) if with_eps \
+        else ([state, ref, gains, params], ["state", "ref", "gains", "params"])
+    outs, out_names = [commands], ["commands"]
+    if f"{model}_plant_input" in funcs:
+        outs.append(funcs[f"{model}_plant_input"](state, commands, params))
+        out_names.append("inputs")
+    return ca_mod.Function(f"{model}_tracking", ins, outs, in_names, out_names)
 
 
 def tracking_function(model: str | Model) -> ca.Function:
@@ -183,18 +197,15 @@ def example_inputs(model: str | Model, f: ca.Function) -> list[list[float]]:
     r = n_ref - 1
     poly = np.poly(-np.arange(2.0, 2.0 + r))[::-1][:r]  # k_0 .. k_(r-1) of prod (s + 2 + j)
     gains = np.concatenate([poly, poly])
-    n_state = f.size_in(0)[0]
-    state = np.zeros(n_state)
-    names = ["x", "y", "theta", "v"] if model == "diffdrive" else list(resolve(model).state_names)
-    if "v" in names:
-        state[names.index("v")] = 0.5  # moving at the reference speed
-    last: list[float]
-    if model == "diffdrive":
-        last = [EXAMPLE_EPSILON]
-    else:
-        m = resolve(model)
-        last = [float(m.default_params[k]) for k in m.param_names]
-    return [list(state), list(ref.T.reshape(-1)), list(gains), last]
+    state = np.zeros(f.size_in(0)[0])
+    m = None if model == "diffdrive" and f.name_in(f.n_in() - 1) == "epsilon" else resolve(model)
+    names = ["x", "y", "theta", "v"] if m is None else list(getattr(m, "tracking_state_names", m.state_names))
+    for i, key in enumerate(names):
+        if key in ("v", "v1"):
+            state[i] = 0.5  # moving at the reference speed
+    values = {"state": list(state), "ref": list(ref.T.reshape(-1)), "gains": list(gains), "epsilon": [EXAMPLE_EPSILON],
+              "params": [] if m is None else [float(m.default_params[k]) for k in m.param_names]}
+    return [values[f.name_in(i)] for i in range(f.n_in())]
 
 
 def example_source(m: str | Model, f: ca.Function) -> str:
@@ -202,9 +213,13 @@ def example_source(m: str | Model, f: ca.Function) -> str:
     model = m if isinstance(m, str) else m.name
     name = f.name()
     ins = example_inputs(m, f)
-    decl = "\n".join(f"  const casadi_real {f.name_in(i)}[{len(v)}] = {_c_array(v)};" for i, v in enumerate(ins))
+    decl = "\n".join(f"  const casadi_real {f.name_in(i)}[{max(len(v), 1)}] = {_c_array(v or [0.0])};"
+                     for i, v in enumerate(ins))
     args = ", ".join(f.name_in(i) for i in range(f.n_in()))
-    n_out = f.size_out(0)[0]
+    outs = [(f.name_out(j), f.size_out(j)[0]) for j in range(f.n_out())]
+    out_decl = "\n".join(f"  casadi_real {o}[{n}];" for o, n in outs)
+    out_args = ", ".join(o for o, _ in outs)
+    prints = "\n".join(f"  for (int i = 0; i < {n}; ++i) printf(\"%.17g\\n\", {o}[i]);" for o, n in outs)
     return f"""/* example.c: one call of {name} (written by `flatsim export-c`).
  * cc -std=c99 -O2 example.c {model}.c -o example -lm && ./example */
 #include <stdio.h>
@@ -212,16 +227,16 @@ def example_source(m: str | Model, f: ca.Function) -> str:
 
 int main(void) {{
 {decl}
-  casadi_real commands[{n_out}];
+{out_decl}
   const casadi_real* arg[{name}_SZ_ARG] = {{{args}}};
-  casadi_real* res[{name}_SZ_RES] = {{commands}};
+  casadi_real* res[{name}_SZ_RES] = {{{out_args}}};
   casadi_int iw[{name}_SZ_IW + 1]; /* + 1: C has no arrays of size 0 */
   casadi_real w[{name}_SZ_W + 1];
   int mem = {name}_checkout();
   int flag = {name}(arg, res, iw, w, mem);
   {name}_release(mem);
   if (flag) return 1;
-  for (int i = 0; i < {n_out}; ++i) printf("%.17g\\n", commands[i]);
+{prints}
   return 0;
 }}
 """
@@ -240,13 +255,23 @@ def _tracking_text(model: str, f: ca.Function) -> str:
                 "`(v, omega)` to the unicycle (eq 9); the position error then obeys `e'' + rho1 e' + rho0 e = 0` "
                 "(eqs 55-56) wherever `|v| >> epsilon`.")
     r = f.size_in(1)[0] - 1
-    return (f"Flatness tracking through the model's decoupling map (relative degree r = {r}): "
+    text = (f"Flatness tracking through the model's decoupling map (relative degree r = {r}): "
             f"`w = F_ref^({r}) + sum_k k_k (F_ref^(k) - F^(k))`, k = 0..{r - 1}, per flat coordinate, with "
             f"`F^(k)` from the measured state (`{model}_state_to_jet`), then `commands = {model}_decouple(state, "
-            f"w, params)`, so that `F^({r}) = w` and each coordinate's error obeys `e^({r}) + k_{r - 1} "
+            f"w, ...)`, so that `F^({r}) = w` and each coordinate's error obeys `e^({r}) + k_{r - 1} "
             f"e^({r - 1}) + ... + k_0 e = 0` (eqs 55-56 generalised). Inputs: `state` "
-            f"{f.size_in(0)[0]}, `ref` = rows `F_ref .. F_ref^({r})`, `gains` = `[k_0 .. k_{r - 1}` for x, "
-            f"then for y`]`, `params` in the model's parameter order.")
+            f"{f.size_in(0)[0]} (the tracking state: the model state, then its dynamic extension), `ref` = rows "
+            f"`F_ref .. F_ref^({r})`, `gains` = `[k_0 .. k_{r - 1}` for x, then for y`]`")
+    names = [f.name_in(i) for i in range(f.n_in())]
+    if "epsilon" in names:
+        text += ", `epsilon` (m/s: `1/speed` replaced by `speed / (speed^2 + epsilon^2)`, bounded at rest)"
+    text += ", `params` in the model's parameter order. Outputs: `commands` (the tracking inputs"
+    if f.n_out() > 1:
+        text += "; integrate the extension states with them) and `inputs` (the model's own inputs, "
+        text += f"`{model}_plant_input`)."
+    else:
+        text += ")."
+    return text
 
 
 def readme(model: str, functions: Sequence[ca.Function], example: str) -> str:

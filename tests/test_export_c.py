@@ -20,11 +20,11 @@ import casadi as ca
 import numpy as np
 import pytest
 
-from flatsim import model
+from flatsim import models
 from flatsim.backend import NumpyBackend
-from flatsim.checks import random_input
 from flatsim.control import FLAT_GAINS, flatness_law
 from flatsim.export_c import export_c, model_functions
+from flatsim.sim.mixed import tracking_inputs
 
 CC = shutil.which("cc") or shutil.which("gcc") or "cc"
 
@@ -51,25 +51,60 @@ def _close(got: object, want: np.ndarray, tol: float = 1e-12) -> float:
     return float(np.max(np.abs(g - want)) / max(1.0, float(np.max(np.abs(want)))))
 
 
-def test_compiled_maps_equal_the_numpy_maps(exported: tuple[Path, Path]) -> None:
-    _, lib = exported
+def _random_jet(rng: np.random.Generator, n: int, rows: int) -> np.ndarray:
+    """Flat jets ``(n, rows, 2)`` with ``|F'|`` in [0.3, 2] (away from the rest singularity)."""
+    jet = rng.uniform(-1, 1, (n, rows, 2))
+    ang, speed = rng.uniform(-np.pi, np.pi, n), rng.uniform(0.3, 2, n)
+    jet[:, 1] = np.column_stack([speed * np.cos(ang), speed * np.sin(ang)])
+    return jet
+
+
+@pytest.mark.parametrize("name", models.names())
+def test_compiled_maps_equal_the_numpy_maps(name: str, tmp_path: Path) -> None:
+    """Every exported map of every model, and its tracking controller, against the NumPy twin
+    (``flatsim.models``; the controller against :func:`flatsim.sim.mixed.tracking_inputs`)."""
+    m = models.get(name)
+    out = tmp_path / "c"
+    export_c(name, out)
+    lib = tmp_path / f"lib{name}.so"
+    _cc("-shared", "-fPIC", "-O2", out / f"{name}.c", "-o", lib, "-lm")
+    funcs = m.casadi_functions()
+    assert set(model_functions(name)) == set(funcs)
     rng = np.random.default_rng(16)
-    numpy_maps = model.numpy_functions()
-    casadi_maps = model.casadi_functions()
-    assert set(model_functions("diffdrive")) == {f"diffdrive_{k}" for k in casadi_maps}
-    for name, f in casadi_maps.items():
-        compiled = ca.external(f"diffdrive_{name}", str(lib))
-        n = 20
-        inputs = [random_input(f.name_in(i), f.size_in(i), rng, n) for i in range(f.n_in())]
-        inputs = [x.reshape(n, -1) if f.size_in(i)[1] == 1 else x for i, x in enumerate(inputs)]
-        want = numpy_maps[name](*inputs)
-        want = want if isinstance(want, tuple) else (want,)
+    n, K, r = 15, m.flat_order, m.relative_degree
+    p = np.array([m.default_params[k] for k in m.param_names]) * rng.uniform(0.8, 1.2, len(m.param_names))
+    flat = {rows: _random_jet(rng, n, rows) for rows in (r, K + 1)}
+    ts = m.flat_to_tracking_state(flat[r], p)
+    draws = {"state": m.flat_to_state(flat[K + 1], p), "inputs": rng.uniform(-1, 1, (n, len(m.input_names))),
+             "tracking_state": ts, "tracking_inputs": rng.uniform(-1, 1, (n, 2)), "w": rng.uniform(-1, 1, (n, 2)),
+             "epsilon": rng.uniform(1e-3, 0.1, (n, 1))}
+    for cname, f in funcs.items():
+        method = getattr(m, cname[len(name) + 1:])
+        args = []
+        for i in range(f.n_in()):
+            key = f.name_in(i)
+            args.append(flat[f.size_in(i)[0]] if key == "flat" else None if key == "params" else draws[key])
+        kwargs = {"epsilon": None} if "epsilon" in [f.name_in(i) for i in range(f.n_in())] else {}
+        compiled = ca.external(cname, str(lib))
         for k in range(n):
-            got = compiled(*[x[k] for x in inputs])
-            got = got if isinstance(got, tuple) else (got,)
-            assert len(got) == len(want)
-            for g, w in zip(got, want, strict=True):
-                assert _close(g, w[k]) <= 1e-12, name
+            pos = [a[k] for a, key in zip(args, [f.name_in(i) for i in range(f.n_in())], strict=True)
+                   if key not in ("params", "epsilon")]
+            extra = {"epsilon": float(draws["epsilon"][k, 0])} if kwargs else {}
+            want = method(*pos, p, **extra)
+            want = np.stack([want[q] for q in m.limits], -1) if isinstance(want, dict) else np.asarray(want)
+            c_args = [p if a is None else a[k] for a in args]
+            assert _close(compiled(*c_args), want) <= 1e-12, cname
+    tracking = ca.external(f"{name}_tracking", str(lib))
+    if name == "diffdrive":
+        return  # the diffdrive controller is flatsim.control's law: the next test
+    ref = rng.uniform(-1, 1, (n, r + 1, 2))
+    gains = rng.uniform(0.5, 10, (n, 2 * r))
+    eps = draws["epsilon"][:, 0]
+    for k in range(n):
+        want = tracking_inputs(m, ts[k], ref[k], gains[k], p, epsilon=float(eps[k]))
+        got = tracking(ts[k], ref[k], gains[k], eps[k], p)
+        assert _close(got[0], want) <= 1e-12
+        assert _close(got[1], m.plant_input(ts[k], want, p)) <= 1e-12
 
 
 def test_compiled_tracking_equals_the_flatness_law(exported: tuple[Path, Path]) -> None:
@@ -119,21 +154,21 @@ def test_header_compiles_alone_and_code_needs_libm_only(exported: tuple[Path, Pa
 
 
 def test_ctypes_call_follows_the_documented_convention(exported: tuple[Path, Path]) -> None:
-    """kin_dynamics (eq 37) through raw pointers: [v cos th, v sin th, omega, u_bar]."""
+    """diffdrive_dynamics (eq 37) through raw pointers, none for its 0 parameters: [v cos, v sin, omega, u_bar]."""
     _, lib = exported
     c_lib = ctypes.CDLL(str(lib))
     i64, dbl = ctypes.c_longlong, ctypes.c_double
     sizes = [i64() for _ in range(4)]
-    assert c_lib.diffdrive_kin_dynamics_work(*[ctypes.byref(s) for s in sizes]) == 0
+    assert c_lib.diffdrive_dynamics_work(*[ctypes.byref(s) for s in sizes]) == 0
     n_arg, n_res, n_iw, n_w = (s.value for s in sizes)
     state, inputs, rate = (dbl * 4)(1.0, 2.0, 0.5, 0.8), (dbl * 2)(0.3, -0.2), (dbl * 4)()
     arg = (ctypes.POINTER(dbl) * n_arg)(ctypes.cast(state, ctypes.POINTER(dbl)),
                                         ctypes.cast(inputs, ctypes.POINTER(dbl)))
     res = (ctypes.POINTER(dbl) * n_res)(ctypes.cast(rate, ctypes.POINTER(dbl)))
     iw, w = (i64 * (n_iw + 1))(), (dbl * (n_w + 1))()
-    mem = c_lib.diffdrive_kin_dynamics_checkout()
-    assert c_lib.diffdrive_kin_dynamics(arg, res, iw, w, mem) == 0
-    c_lib.diffdrive_kin_dynamics_release(mem)
+    mem = c_lib.diffdrive_dynamics_checkout()
+    assert c_lib.diffdrive_dynamics(arg, res, iw, w, mem) == 0
+    c_lib.diffdrive_dynamics_release(mem)
     assert list(rate) == pytest.approx([0.8 * math.cos(0.5), 0.8 * math.sin(0.5), -0.2, 0.3], abs=1e-15)
 
 

@@ -48,14 +48,30 @@ class Model(Protocol):
     order, or None for the defaults. Jets are ``(..., K + 1, 2)``, ``K = flat_order``.
     """
 
-    name: str
-    state_names: tuple[str, ...]
-    input_names: tuple[str, ...]
-    param_names: tuple[str, ...]
-    default_params: dict[str, float]
-    flat_order: int
-    relative_degree: int
-    limits: dict[str, float]
+    @property
+    def name(self) -> str: ...
+
+    @property
+    def state_names(self) -> tuple[str, ...]: ...
+
+    @property
+    def input_names(self) -> tuple[str, ...]: ...
+
+    @property
+    def param_names(self) -> tuple[str, ...]: ...
+
+    @property
+    def default_params(self) -> dict[str, float]: ...
+
+    @property
+    def flat_order(self) -> int: ...
+
+    @property
+    def relative_degree(self) -> int: ...
+
+    @property
+    def limits(self) -> dict[str, float]: ...
+
 
     def dynamics(self, state: Any, inputs: Any, params: Any = None) -> Any: ...
 
@@ -69,7 +85,7 @@ class Model(Protocol):
 
     def state_to_jet(self, state: Any, params: Any = None) -> Any: ...
 
-    def decouple(self, state: Any, w: Any, params: Any = None) -> Any: ...
+    def decouple(self, state: Any, w: Any, params: Any = None, *, epsilon: float = 0.0) -> Any: ...
 
     def casadi_functions(self) -> dict[str, Any]: ...
 

@@ -15,6 +15,7 @@
 
 from __future__ import annotations
 
+import inspect
 from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass
 from typing import TYPE_CHECKING, Any
@@ -48,7 +49,7 @@ def gains_from_poles(poles: Sequence[float]) -> FloatArray:
 
 
 def tracking_inputs(m: str | Model, state: npt.ArrayLike, ref: npt.ArrayLike, gains: npt.ArrayLike,
-                    params: Any = None) -> FloatArray:
+                    params: Any = None, epsilon: float = 0.0) -> FloatArray:
     """Inputs ``(..., m)`` of the flatness tracking controller of model ``m``.
 
     Parameters
@@ -58,6 +59,11 @@ def tracking_inputs(m: str | Model, state: npt.ArrayLike, ref: npt.ArrayLike, ga
         (more rows are ignored), ``r = Model.relative_degree``.
     gains : (..., 2, r) or (..., 2 r) ``k_0 .. k_(r-1)`` for x, then for y (the layout of
         :data:`flatsim.control.FLAT_GAINS` for ``r = 2``).
+    epsilon : the rest regularisation of ``Model.decouple`` (m/s; where the model's decouple
+        takes one: ``1/speed`` replaced by ``speed / (speed^2 + epsilon^2)``).
+
+    ``state`` is the model's *tracking state* (``tracking_state_names``: the state and its
+    dynamic extension) where it has one; the result its tracking inputs.
     """
     mod = resolve(m)
     r = mod.relative_degree
@@ -73,6 +79,8 @@ def tracking_inputs(m: str | Model, state: npt.ArrayLike, ref: npt.ArrayLike, ga
     jet = np.asarray(mod.state_to_jet(x, params), dtype=float)  # (..., r, 2)
     err = R[..., :r, :] - jet
     w = R[..., r, :] + np.einsum("...ik,...ki->...i", K, err)
+    if "epsilon" in inspect.signature(mod.decouple).parameters:
+        return np.asarray(mod.decouple(x, w, params, epsilon=epsilon), dtype=float)
     return np.asarray(mod.decouple(x, w, params), dtype=float)
 
 
