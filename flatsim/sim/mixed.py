@@ -84,6 +84,32 @@ def tracking_inputs(m: str | Model, state: npt.ArrayLike, ref: npt.ArrayLike, ga
     return np.asarray(mod.decouple(x, w, params), dtype=float)
 
 
+def tracking_rate(mod: Model, x: FloatArray, u: FloatArray, params: Any) -> FloatArray:
+    """Derivative of the tracking state under the tracking inputs (``Model.tracking_dynamics``;
+    ``Model.dynamics`` for a model whose tracking state is its state)."""
+    f = getattr(mod, "tracking_dynamics", None) or mod.dynamics
+    return np.asarray(f(x, u, params), dtype=float)
+
+
+def plant_inputs(mod: Model, x: FloatArray, u: FloatArray, params: Any) -> FloatArray:
+    """The model's own inputs from the tracking state and inputs (``Model.plant_input``, else ``u``)."""
+    f = getattr(mod, "plant_input", None)
+    return np.asarray(u if f is None else f(x, u, params), dtype=float)
+
+
+def _tracking_state(mod: Model, jet: FloatArray, params: Any) -> FloatArray:
+    """The tracking state at flat rows ``jet`` (``flat_to_tracking_state``, else ``flat_to_state``)."""
+    f = getattr(mod, "flat_to_tracking_state", None)
+    if f is not None:
+        return np.asarray(f(jet[..., : mod.relative_degree, :], params), dtype=float)
+    return np.asarray(mod.flat_to_state(jet, params), dtype=float)
+
+
+def _position(mod: Model, x: FloatArray, params: Any) -> FloatArray:
+    """The flat output from the tracking state (its leading entries are the model state)."""
+    return np.asarray(mod.state_to_flat(x[..., : len(mod.state_names)], params), dtype=float)
+
+
 @dataclass
 class Tracked:
     """A tracking run: ``time`` ``(n,)``, ``state`` ``(n, n_x)``, flat-output ``error`` ``(n, r, 2)``
@@ -95,7 +121,8 @@ class Tracked:
 
 
 def track(m: str | Model, reference: Callable[[float], FloatArray] | FlatTrajectory, x0: npt.ArrayLike,
-          poles: Sequence[float], duration: float, dt: float = 0.01, params: Any = None) -> Tracked:
+          poles: Sequence[float], duration: float, dt: float = 0.01, params: Any = None,
+          epsilon: float = 0.0) -> Tracked:
     """Simulate one robot of model ``m`` from ``x0`` tracking ``reference`` (RK4, step ``dt``).
 
     ``reference`` is a :class:`~flatsim.planning.FlatTrajectory` or ``t -> rows (r + 1, 2)``;
@@ -118,12 +145,11 @@ def track(m: str | Model, reference: Callable[[float], FloatArray] | FlatTraject
             return rows
 
     def rate(t: float, x: FloatArray) -> FloatArray:
-        u = tracking_inputs(mod, x, ref_at(t), gains, params)
-        return np.asarray(mod.dynamics(x, u, params), dtype=float)
+        return tracking_rate(mod, x, tracking_inputs(mod, x, ref_at(t), gains, params, epsilon), params)
 
     times = np.arange(0.0, duration + dt / 2, dt)
     states = rk4(rate, np.asarray(x0, dtype=float), times)
-    jets = np.asarray(mod.state_to_jet(states, params), dtype=float)
+    jets = np.asarray(mod.state_to_jet(states, params), dtype=float)  # states: tracking states
     refs = np.stack([ref_at(float(t))[:r] for t in times])
     return Tracked(times, states, refs - jets)
 
@@ -190,7 +216,7 @@ def simulate_team(plan: FlatTrajectory, followers: Sequence[Follower], *,
             raise ValueError(f"followers.{f.name}.poles: model {mod.name} needs {mod.relative_degree} poles")
     fgains = [np.stack([gains_from_poles(f.poles)] * 2) for f in followers]
     fparams = [(params or {}).get(f.name) for f in followers]
-    sizes = [len(mod.state_names) for mod in mods]
+    sizes = [len(getattr(mod, "tracking_state_names", mod.state_names)) for mod in mods]
     offsets = np.concatenate([[4], 4 + np.cumsum(sizes)]).astype(int)
     g = {k: np.array([v]) for k, v in gains.items()}
     eps = np.array([epsilon])
@@ -215,8 +241,8 @@ def simulate_team(plan: FlatTrajectory, followers: Sequence[Follower], *,
         out = [lrate]
         for i, (mod, R) in enumerate(zip(mods, refs(jet, hj), strict=True)):
             x = X[offsets[i]:offsets[i + 1]]
-            u = tracking_inputs(mod, x, R, fgains[i], fparams[i])
-            out.append(np.asarray(mod.dynamics(x, u, fparams[i]), dtype=float))
+            u = tracking_inputs(mod, x, R, fgains[i], fparams[i], epsilon)
+            out.append(tracking_rate(mod, x, u, fparams[i]))
         return np.concatenate(out)
 
     rows0 = _leader_rows(plan, 0.0)
@@ -247,12 +273,13 @@ def simulate_team(plan: FlatTrajectory, followers: Sequence[Follower], *,
         for i, R in enumerate(refs(jet, hj)):
             ref_hist[i].append(R[0])
             x = hist[k, offsets[i]:offsets[i + 1]]
-            in_hist[i + 1].append(tracking_inputs(mods[i], x, R, fgains[i], fparams[i]))
+            u = tracking_inputs(mods[i], x, R, fgains[i], fparams[i], epsilon)
+            in_hist[i + 1].append(plant_inputs(mods[i], x, u, fparams[i]))
     inputs = {"leader": np.array(in_hist[0])}
     for i, (f, mod) in enumerate(zip(followers, mods, strict=True)):
         xs = hist[:, offsets[i]:offsets[i + 1]]
         states[f.name] = xs
-        positions[f.name] = np.asarray(mod.state_to_flat(xs, fparams[i]), dtype=float)
+        positions[f.name] = _position(mod, xs, fparams[i])
         references[f.name] = np.array(ref_hist[i])
         inputs[f.name] = np.array(in_hist[i + 1])
         names[f.name] = mod.name
@@ -275,8 +302,7 @@ def _start_on_reference(mod: Model, R: FloatArray, params: Any) -> FloatArray:
     if np.linalg.norm(jet[1]) < 1e-9:
         jet[1] = 1e-6 * direction
         jet[2:] = 0.0
-    x0: FloatArray = np.asarray(mod.flat_to_state(jet, params), dtype=float)
-    return x0
+    return _tracking_state(mod, jet, params)
 
 
 def default_poles(relative_degree: int) -> tuple[float, ...]:
@@ -290,8 +316,7 @@ def _start_at_pose(mod: Model, pose: npt.ArrayLike, params: Any) -> FloatArray:
     jet = np.zeros((mod.flat_order + 1, 2))
     jet[0] = [x, y]
     jet[1] = 1e-6 * np.array([np.cos(th), np.sin(th)])
-    state: FloatArray = np.asarray(mod.flat_to_state(jet, params), dtype=float)
-    return state
+    return _tracking_state(mod, jet, params)
 
 
 def _heading_speed(mod: Model, states: FloatArray, positions: FloatArray, dt: float) -> FloatArray:
