@@ -138,3 +138,44 @@ def test_a_scenario_naming_another_model_runs_through_the_mixed_runtime(monkeypa
     err = mixed_run.metrics["controllers"]["flatness"]["follower2"]["distance_error"]["max"]
     assert err == pytest.approx(plain.metrics["controllers"]["flatness"]["follower2"]["distance_error"]["max"],
                                 abs=1e-4)
+
+
+def test_a_car_and_a_trailer_keep_the_formation_of_a_straight_line_leader() -> None:
+    """The generated car and trailer (flatsim.models) behind a leader driving along x at 0.4 m/s:
+    started 2-4 cm off, each ends at the analytic separation and bearing, its error decaying
+    at the slowest pole (-1: e^-2 over 2 s)."""
+    from flatsim import models
+
+    car, trailer = models.get("car"), models.get("trailer")
+    goal = {"car1": (0.8, math.radians(25)), "trailer1": (1.1, -math.radians(30))}
+    followers = []
+    for (name, mod), dy in zip((("car1", car), ("trailer1", trailer)), (0.03, -0.02), strict=True):
+        l_des, phi_des = goal[name]
+        pos = np.array([-l_des * math.cos(phi_des), -l_des * math.sin(phi_des) + dy])
+        jet = np.array([pos, [SPEED, 0.0], [0.0, 0.0]])  # moving along x at the leader's speed, dy aside
+        followers.append(Follower(name, mod, goal[name], (-1.0, -1.5, -2.0), tuple(mod.flat_to_tracking_state(jet))))
+    run = simulate_team(_straight_line(12.0), followers, leader_x0=[0.0, 0.0, 0.0, SPEED], dt=0.01)
+    assert run.models == {"leader": "diffdrive", "car1": "car", "trailer1": "trailer"}
+    for name, (l_des, phi_des) in goal.items():
+        final = run.l_phi[name][-1]
+        assert l_des - 1e-4 < final[0] < l_des + 1e-4
+        assert phi_des - 1e-4 < final[1] < phi_des + 1e-4
+        start = run.l_phi[name][0]
+        assert abs(start[0] - l_des) + abs(start[1] - phi_des) > 0.01  # it had to restore the formation
+        err = np.linalg.norm(run.references[name] - run.positions[name], axis=1)
+        i, j = np.searchsorted(run.time, 6.0), np.searchsorted(run.time, 8.0)
+        assert math.exp(-2.0) * 0.9 < err[j] / err[i] < math.exp(-2.0) * 1.1
+
+
+def test_the_shipped_mixed_scenario_names_a_car_and_a_trailer() -> None:
+    from flatsim import scenarios
+
+    sc = scenarios.load("mixed")
+    assert [(f.name, f.model, f.poles) for f in sc.followers] == [("car1", "car", (-2.0, -2.5, -3.0)),
+                                                                   ("trailer1", "trailer", (-2.0, -2.5, -3.0))]
+    assert sc.controllers == ("flatness",) and sc.leader.planner == "rest_to_rest"
+    assert scenarios.from_mapping(__import__("tomllib").loads(sc.to_toml())) == sc
+    with pytest.raises(scenarios.ScenarioError, match=r"followers\[0\]\.poles: model 'car' has relative degree 3"):
+        m = scenarios.shipped_mapping("mixed")
+        m["followers"][0]["poles"] = [-1.0, -2.0]
+        scenarios.from_mapping(m)

@@ -140,7 +140,7 @@ def _followers(top: Table, leader: Leader, controllers: tuple[str, ...]) -> tupl
             phi=t.get("phi", "number", required=True),
             start=t.get("start", "pose", required=True),
             parent=check_name(t.get("parent", "any", default=parent), f"{t.where}.parent", ScenarioError),
-            flatness=_gains(t, "flatness", FLATNESS_GAINS, needs_flat),
+            flatness=_gains(t, "flatness", FLATNESS_GAINS, needs_flat and robot_model == "diffdrive"),
             pid=_gains(t, "pid", PID_GAINS, needs_pid),
             follow=t.choice("follow", FOLLOW_MODES, "follow mode", follow),
             model=robot_model,
