@@ -308,3 +308,60 @@ def test_generic_export_compiles_and_matches_the_python_maps(tmp_path) -> None:
     j, delta_dot = (float(v) for v in out.split())
     assert j == pytest.approx(1.2, rel=1e-14)
     assert delta_dot == pytest.approx((24 * 0.02 + 9 * 0.05) * CAR.L / 0.25, rel=1e-14)
+
+
+@pytest.mark.parametrize("name", ["car", "trailer"])
+def test_generated_models_plan_rest_to_rest_with_their_limits(name: str) -> None:
+    """The generated car and trailer (flatsim.models): the plan of (0, 0, 0) -> (2, 1, pi/2) in
+    10 s starts and ends at rest (speed and inputs 0) with the requested headings of the body
+    carrying the flat output; a straight 2 m move under a 0.3 m/s speed bound takes exactly
+    2 * 15/8 / 0.3 = 12.5 s; a geometric bound (steering, jack-knife) is no duration's to fix."""
+    from flatsim import models
+
+    m = models.get(name)
+    traj = plan_rest_to_rest(name, (0, 0, 0), (2, 1, math.pi / 2), 10.0)
+    state, inputs = model_states(m, traj, [0.0, 10.0])
+    assert state[:, :3] == pytest.approx(np.array([[0, 0, 0], [2, 1, math.pi / 2]]), abs=1e-9)
+    assert inputs == pytest.approx(np.zeros((2, 2)), abs=1e-7)
+    if name == "car":
+        assert state[:, 3] == pytest.approx([0, 0], abs=1e-9)
+        # steering at the start: atan(L kappa), kappa = m0 x p''(0) / |m0|^3 of the Hermite path (see above)
+        d, m0, m1 = np.array([2.0, 1.0]), math.sqrt(5) * np.array([1.0, 0.0]), math.sqrt(5) * np.array([0.0, 1.0])
+        p2 = 2 * (3 * d - 2 * m0 - m1)
+        assert state[0, 4] == pytest.approx(math.atan(m.default_params["L"] * m0[0] * p2[1] / math.sqrt(5) ** 3),
+                                            abs=1e-7)
+    speed = "v"  # the car's state v; the trailer's input v (the tractor's speed)
+    straight = plan_rest_to_rest(m, (0, 0, 0), (2, 0, 0), 1.0)
+    assert min_duration_model(m, straight, limits={speed: 0.3}) == pytest.approx(12.5, rel=1e-9)
+    geometric = next(iter(m.limits))
+    peak = check_model_limits(m, traj).peaks[geometric]
+    assert peak.limit == m.limits[geometric] and peak.value > 0
+    with pytest.raises(ValueError, match=rf"limits\.{geometric}: .* whatever the duration"):
+        min_duration_model(m, traj, limits={speed: 0.3, geometric: 0.5 * peak.value})
+
+
+@pytest.mark.parametrize("name", ["car", "trailer", "diffdrive"])
+def test_generated_models_track_with_the_error_of_their_poles(name: str) -> None:
+    """Started off the reference (5 cm aside, 0.05 m/s slow, a lateral velocity error), the
+    flat-output error of each generated model under the decoupling controller is the
+    matrix-exponential solution of the linear dynamics its poles define."""
+    from flatsim import models
+
+    m = models.get(name)
+    r = m.relative_degree
+
+    def ref(t: float) -> np.ndarray:
+        return np.array([[0.5 * t, 0.1 * math.sin(0.4 * t)], [0.5, 0.04 * math.cos(0.4 * t)],
+                         [0.0, -0.016 * math.sin(0.4 * t)], [0.0, -0.0064 * math.cos(0.4 * t)]])
+
+    start = ref(0.0)[:r] + np.array([[0.0, -0.05], [-0.05, 0.02], [0.0, 0.0]])[:r]
+    poles = (-1.0, -2.0, -3.0)[:r]
+    run = track(m, ref, m.flat_to_tracking_state(start), poles, duration=6.0, dt=0.005)
+    coeffs = gains_from_poles(poles)
+    companion = np.eye(r, k=1)
+    companion[-1] = -coeffs
+    for i in range(2):
+        e0 = run.error[0, :, i]
+        assert np.max(np.abs(e0)) > 0.01
+        want = np.array([expm(companion * t) @ e0 for t in run.time])[:, 0]
+        assert np.max(np.abs(run.error[:, 0, i] - want)) < 1e-7
