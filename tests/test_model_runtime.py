@@ -365,3 +365,29 @@ def test_generated_models_track_with_the_error_of_their_poles(name: str) -> None
         assert np.max(np.abs(e0)) > 0.01
         want = np.array([expm(companion * t) @ e0 for t in run.time])[:, 0]
         assert np.max(np.abs(run.error[:, 0, i] - want)) < 1e-7
+
+
+@pytest.mark.parametrize("name", ["car", "trailer", "diffdrive"])
+def test_python_control_plans_on_the_generated_models(name: str) -> None:
+    """python-control's point_to_point on each generated model's FlatSystem (its tracking state)
+    reaches the boundary states it was given, and the plan obeys the model's tracking dynamics."""
+    from control import flatsys
+
+    from flatsim import models
+    from flatsim.interop import model_flatsys
+
+    m = models.get(name)
+    sys = model_flatsys(m)
+    r = m.relative_degree
+    x0 = m.flat_to_tracking_state(np.array([[0.0, 0.0], [0.5, 0.0], [0.0, 0.0]])[:r])
+    xf = m.flat_to_tracking_state(np.array([[3.0, 1.0], [0.45, 0.1], [0.0, 0.02]])[:r])
+    flag = sys.forward(xf, np.array([0.1, -0.2]))
+    back, u = sys.reverse(flag)
+    assert back == pytest.approx(xf, abs=1e-12) and u == pytest.approx([0.1, -0.2], abs=1e-12)
+    plan = flatsys.point_to_point(sys, 6.0, x0, np.zeros(2), xf, np.zeros(2), basis=flatsys.PolyFamily(2 * r + 4))
+    t = np.linspace(0, 6.0, 601)
+    x, u = plan.eval(t)
+    assert x[:, 0] == pytest.approx(x0, abs=1e-8) and x[:, -1] == pytest.approx(xf, abs=1e-8)
+    rate = np.gradient(x, t, axis=1)
+    want = np.array([m.tracking_dynamics(x[:, k], u[:, k]) for k in range(len(t))]).T
+    assert np.max(np.abs(rate[:, 5:-5] - want[:, 5:-5])) < 1e-3
