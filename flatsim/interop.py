@@ -398,7 +398,7 @@ def _flat_input(m: Any, x: FloatArray, u: FloatArray, p: Any) -> FloatArray:
     (``u = A(x) w + b(x)``, the decoupling of a flat system), so three evaluations invert it."""
     b = _decouple(m, x, np.zeros(2), p)
     A = np.column_stack([_decouple(m, x, e, p) - b for e in np.eye(2)])
-    w: FloatArray = np.linalg.solve(A, u - b)
+    w: FloatArray = np.asarray(np.linalg.solve(A, u - b), dtype=np.float64)
     return w
 
 

@@ -391,3 +391,22 @@ def test_python_control_plans_on_the_generated_models(name: str) -> None:
     rate = np.gradient(x, t, axis=1)
     want = np.array([m.tracking_dynamics(x[:, k], u[:, k]) for k in range(len(t))]).T
     assert np.max(np.abs(rate[:, 5:-5] - want[:, 5:-5])) < 1e-3
+
+
+@pytest.mark.parametrize("name", ["car", "trailer", "diffdrive"])
+def test_optimal_plans_of_the_generated_models(name: str) -> None:
+    """The optimal planner on each generated model: rest and headings at both ends, every limit of
+    the model met (its own steering/jack-knife bounds and a 0.45 m/s speed bound); for the
+    differential drive, which has no other bound, the speed bound is active (the unconstrained
+    jerk optimum peaks near 1.875 * 3.16 / 10 = 0.59 m/s)."""
+    from flatsim import models
+    from flatsim.planning.optimal_models import plan_model
+
+    m = models.get(name)
+    traj = plan_model(name, (0, 0, 0), (3, 1, 0), 10.0, limits={"v": 0.45})
+    state, _ = model_states(m, traj, [0.0, 10.0])
+    assert state[:, :3] == pytest.approx(np.array([[0, 0, 0], [3, 1, 0]]), abs=1e-9)
+    report = check_model_limits(m, traj, limits={"v": 0.45})
+    assert report.ok and report.peaks["v"].value <= 0.45
+    if name == "diffdrive":
+        assert report.peaks["v"].value > 0.44

@@ -217,7 +217,7 @@ def _quantities_fn(m: Model, traj: FlatTrajectory, params: Any) -> Any:
         def limited(j: FloatArray) -> FloatArray:
             return np.stack([np.abs(m.limit_values(j, params)[k]) for k in names], axis=-1)
 
-        for i in np.flatnonzero(_rest_mask(jet)):  # the same one-sided limit as the state
+        for i in np.flatnonzero(_rest_mask(jet)) if names else ():  # the same one-sided limit as the state
             lim = _rest_values(m, traj, float(t[i]), params, limited)
             for key, v in zip(names, lim, strict=True):
                 values[key][i] = v
