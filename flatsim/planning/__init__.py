@@ -32,7 +32,7 @@ Headings are wrapped with :func:`flatsim.angles.wrap_angle`, to ``(-pi, pi]``.
 """
 
 from flatsim.angles import wrap_angle
-from flatsim.planning import models, optimal
+from flatsim.planning import optimal
 from flatsim.planning.heading_aware import CUSP_TOL, TIME_LAW, chain, rest_to_rest
 from flatsim.planning.limits import (
     QUANTITIES,
@@ -66,7 +66,6 @@ __all__ = [
     "eq47_matrix",
     "hermite",
     "min_duration",
-    "models",
     "optimal",
     "plan_between",
     "polynomial_coefficients",

@@ -38,7 +38,7 @@ from flatsim.angles import wrap_angle
 from flatsim.planning._common import FloatArray
 from flatsim.planning.heading_aware import rest_to_rest
 from flatsim.planning.limits import LimitReport, Peak, peak_times
-from flatsim.planning.trajectory import REST_TOL, FlatTrajectory, _times
+from flatsim.planning.trajectory import REST_TOL, FlatTrajectory
 
 
 class Model(Protocol):
@@ -91,6 +91,14 @@ class Model(Protocol):
 
 #: the Richardson step at a rest, as a fraction of the duration
 REST_STEP = 1e-3
+
+
+def _times(t: ArrayLike, where: str) -> FloatArray:
+    """Times ``t`` as a non-empty finite 1-d array (``FlatTrajectory.eval`` checks the range)."""
+    tt = np.atleast_1d(np.asarray(t, dtype=float)).reshape(-1)
+    if not len(tt) or not np.all(np.isfinite(tt)):
+        raise ValueError(f"{where}: expected finite times, got {t!r}")
+    return tt
 
 
 def model_names() -> list[str]:
@@ -191,7 +199,8 @@ def plan_rest_to_rest(model: str | Model, start: ArrayLike, goal: ArrayLike, dur
     return traj
 
 
-def _bounds(m: Model, limits: Mapping[str, float] | None) -> dict[str, float]:
+def limit_bounds(m: Model, limits: Mapping[str, float] | None) -> dict[str, float]:
+    """``Model.limits`` updated by ``limits`` (keys: limit, state or input names; finite, > 0)."""
     bounds = {k: float(v) for k, v in m.limits.items()}
     known = set(bounds) | set(m.state_names) | set(m.input_names)
     for key, value in (limits or {}).items():
@@ -241,7 +250,7 @@ def check_model_limits(model: str | Model, traj: FlatTrajectory, params: Any = N
     m = resolve(model)
     if not isinstance(traj, FlatTrajectory):
         raise ValueError(f"traj: expected a FlatTrajectory, got {type(traj).__name__}")
-    bounds = _bounds(m, limits)
+    bounds = limit_bounds(m, limits)
     best_t, best_v = peak_times(traj, _quantities_fn(m, traj, params), samples_per_piece=samples_per_piece)
     peaks = {k: Peak(best_v[k], best_t[k], bounds.get(k)) for k in best_t}
     return LimitReport(traj.duration, peaks)

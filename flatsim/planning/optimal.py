@@ -80,7 +80,8 @@ class OptimalPlan:
 Obstacles: TypeAlias = Sequence[Sequence[float]] | FloatArray
 
 
-def _obstacles(obstacles: Obstacles) -> FloatArray:
+def obstacle_array(obstacles: Obstacles) -> FloatArray:
+    """``obstacles`` as an array ``(n, 3)`` of ``(x, y, radius)``, or ValueError (radius > 0, finite)."""
     arr = np.asarray(list(obstacles), dtype=float).reshape(-1, 3) if len(obstacles) else np.zeros((0, 3))
     if arr.ndim != 2 or arr.shape[1] != 3 or not np.all(np.isfinite(arr)) or np.any(arr[:, 2] <= 0):
         raise ValueError("obstacles: expected (x, y, radius) triples with radius > 0")
@@ -112,7 +113,7 @@ def trajectory_from_points(P: ArrayLike, duration: float, gear: int) -> FlatTraj
     return FlatTrajectory(np.array([0.0, duration]), left.T[None], np.array([float(gear)]), right_coeffs=right.T[None])
 
 
-def _derivative_matrices(N: int, tau: FloatArray, orders: Iterable[int]) -> list[FloatArray]:
+def derivative_matrices(N: int, tau: FloatArray, orders: Iterable[int]) -> list[FloatArray]:
     """``D_k`` with ``G^(k)(tau_j) = D_k @ P`` (derivatives in tau)."""
     Mb = bernstein_to_power(N)
     n = np.arange(N + 1)
@@ -164,7 +165,7 @@ def _point_function(params: FloatArray, gear: int) -> Any:
 END_POINTS = 6
 
 
-def _structure(p0: FloatArray, p1: FloatArray, g: int, N: int) -> tuple[FloatArray, FloatArray, int]:
+def control_point_structure(p0: FloatArray, p1: FloatArray, g: int, N: int) -> tuple[FloatArray, FloatArray, int]:
     """Control points as affine functions of the free variables.
 
     ``z = [Q (interior points, flattened), alpha_3, alpha_4, alpha_5, alpha'_3, alpha'_4, alpha'_5]``.
@@ -253,35 +254,35 @@ def solve(
     if not (0 <= margin < 0.5):
         raise ValueError(f"margin must be in [0, 0.5), got {margin!r}")
     lim = Limits.coerce(limits)
-    obs = _obstacles(obstacles)
+    obs = obstacle_array(obstacles)
     pvec = model.params_array(params)
     # initial guess and gear from the closed-form heading-aware plan
     guess = rest_to_rest(p0, p1, T, direction=direction)
     g = int(guess.gear[0])
     N = degree
-    A, b, n_free = _structure(p0, p1, g, N)
+    A, b, n_free = control_point_structure(p0, p1, g, N)
     heads = [2 * n_free, 2 * n_free + 3]  # alpha_3 and alpha'_3: must stay positive
     chord = float(np.linalg.norm(p1[:2] - p0[:2]))
     alpha_min = 1e-3 * chord
     fit_tau = np.linspace(0, 1, 8 * N)
-    B0 = _derivative_matrices(N, fit_tau, [0])[0]  # (K, N+1)
+    B0 = derivative_matrices(N, fit_tau, [0])[0]  # (K, N+1)
     # least squares on positions: kron(B0, I2) (A z + b) ~ F_guess
     B0k = np.kron(B0, np.eye(2))
     target = guess.eval(fit_tau * T, order=0)[:, 0].reshape(-1)
     z0 = np.asarray(np.linalg.lstsq(B0k @ A, target - B0k @ b, rcond=None)[0], dtype=float)
     z0[heads] = np.maximum(z0[heads], 10 * alpha_min)
-    z0 = _push_out_of_obstacles(z0, n_free, obs, p0, p1)
+    z0 = push_out_of_obstacles(z0, n_free, obs, p0, p1)
 
     xq, wq = np.polynomial.legendre.leggauss(N)
     tq = (xq + 1) / 2
-    Dq = {3: _derivative_matrices(N, tq, [3])[0], 4: _derivative_matrices(N, tq, [4])[0]}
+    Dq = {3: derivative_matrices(N, tq, [3])[0], 4: derivative_matrices(N, tq, [4])[0]}
     point1 = _point_function(pvec, g)
     names = {"v": [0], "omega": [1], "wheel_speed": [2, 3], "torque": [4, 5]}
 
     def build(m: float, cost: str, grid: int) -> tuple[ca.Opti, ca.MX, ca.MX]:
-        D = _derivative_matrices(N, constraint_grid(grid), [0, 1, 2, 3])
+        D = derivative_matrices(N, constraint_grid(grid), [0, 1, 2, 3])
         tau_obs = np.arange(1, OBSTACLE_FACTOR * grid + 1) / (OBSTACLE_FACTOR * grid + 1)
-        D_obs = _derivative_matrices(N, tau_obs, [0])[0]
+        D_obs = derivative_matrices(N, tau_obs, [0])[0]
         point = point1.map(grid + 6)
         opti = ca.Opti()
         z = opti.variable(len(z0))
@@ -364,12 +365,12 @@ def verify(traj: FlatTrajectory, params: ParamsLike | None, limits: LimitsLike, 
     peaks = {"v": np.abs(state[:, 3]).max(), "omega": np.abs(state[:, 4]).max(),
              "wheel_speed": wheels.max(), "torque": np.abs(torque).max()}
     margins = {k: float(1 - peaks[k] / v) for k, v in lim.items().items()}
-    obs = _obstacles(obstacles) if len(obstacles) else np.zeros((0, 3))
+    obs = obstacle_array(obstacles) if len(obstacles) else np.zeros((0, 3))
     clearance = [float(np.min(np.hypot(state[:, 0] - cx, state[:, 1] - cy)) - r) for cx, cy, r in obs]
     return margins, clearance, n + 1
 
 
-def _push_out_of_obstacles(z: FloatArray, n_free: int, obs: FloatArray, p0: FloatArray,
+def push_out_of_obstacles(z: FloatArray, n_free: int, obs: FloatArray, p0: FloatArray,
                            p1: FloatArray) -> FloatArray:
     """Move free control points that lie inside an (enlarged) obstacle out of it, radially."""
     z = z.copy()

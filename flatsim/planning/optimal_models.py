@@ -22,16 +22,16 @@ from numpy.typing import ArrayLike
 
 from flatsim.planning._common import FloatArray, as_pose, check_duration
 from flatsim.planning.heading_aware import rest_to_rest
-from flatsim.planning.models import Model, _bounds, check_model_limits, resolve
+from flatsim.planning.models import Model, check_model_limits, limit_bounds, resolve
 from flatsim.planning.optimal import (
     COSTS,
     OBSTACLE_FACTOR,
     Obstacles,
-    _derivative_matrices,
-    _obstacles,
-    _push_out_of_obstacles,
-    _structure,
     constraint_grid,
+    control_point_structure,
+    derivative_matrices,
+    obstacle_array,
+    push_out_of_obstacles,
     trajectory_from_points,
 )
 from flatsim.planning.trajectory import FlatTrajectory
@@ -74,28 +74,28 @@ def plan_model(model: str | Model, start: ArrayLike, goal: ArrayLike, duration: 
     T = check_duration(duration)
     if cost not in COSTS:
         raise ValueError(f"cost must be one of {COSTS}, got {cost!r}")
-    bounds = _bounds(m, limits)
+    bounds = limit_bounds(m, limits)
     names = list(m.state_names) + list(m.input_names)
     imposed = {k: v for k, v in bounds.items() if k in names}
-    obs = _obstacles(obstacles)
+    obs = obstacle_array(obstacles)
     pvec = _param_vector(m, params)
     funcs = m.casadi_functions()
     to_state, to_input = funcs[f"{m.name}_flat_to_state"], funcs[f"{m.name}_flat_to_input"]
     K = m.flat_order
     guess = rest_to_rest(p0, p1, T, direction="forward")
     N = degree
-    A, b, n_free = _structure(p0, p1, 1, N)
+    A, b, n_free = control_point_structure(p0, p1, 1, N)
     heads = [2 * n_free, 2 * n_free + 3]
     alpha_min = 1e-3 * float(np.linalg.norm(p1[:2] - p0[:2]))
     fit_tau = np.linspace(0, 1, 8 * N)
-    B0k = np.kron(_derivative_matrices(N, fit_tau, [0])[0], np.eye(2))
+    B0k = np.kron(derivative_matrices(N, fit_tau, [0])[0], np.eye(2))
     target = guess.eval(fit_tau * T, order=0)[:, 0].reshape(-1)
     z0 = np.asarray(np.linalg.lstsq(B0k @ A, target - B0k @ b, rcond=None)[0], dtype=float)
     z0[heads] = np.maximum(z0[heads], 10 * alpha_min)
-    z0 = _push_out_of_obstacles(z0, n_free, obs, p0, p1)
+    z0 = push_out_of_obstacles(z0, n_free, obs, p0, p1)
     xq, wq = np.polynomial.legendre.leggauss(N)
     order = 3 if cost == "jerk" else 4
-    Dq = _derivative_matrices(N, (xq + 1) / 2, [order])[0]
+    Dq = derivative_matrices(N, (xq + 1) / 2, [order])[0]
     jet_sym = ca.SX.sym("jet", K + 1, 2)
     args = [jet_sym, ca.DM(pvec)] if to_state.n_in() > 1 else [jet_sym]
     point = ca.Function("point", [jet_sym], [ca.vertcat(to_state(*args), to_input(*args))])
@@ -103,7 +103,7 @@ def plan_model(model: str | Model, start: ArrayLike, goal: ArrayLike, duration: 
     mrg, attempt = margin, 0
     while True:
         attempt += 1
-        D = _derivative_matrices(N, constraint_grid(grid), list(range(K + 1)))
+        D = derivative_matrices(N, constraint_grid(grid), list(range(K + 1)))
         opti = ca.Opti()
         z = opti.variable(len(z0))
         P = ca.reshape(ca.mtimes(ca.DM(A), z) + ca.DM(b), 2, N + 1).T
@@ -114,7 +114,7 @@ def plan_model(model: str | Model, start: ArrayLike, goal: ArrayLike, duration: 
                 opti.subject_to(opti.bounded(-imposed[k] * (1 - mrg), out[row], imposed[k] * (1 - mrg)))
         if len(obs):
             tau_obs = np.arange(1, OBSTACLE_FACTOR * grid + 1) / (OBSTACLE_FACTOR * grid + 1)
-            pos = ca.mtimes(ca.DM(_derivative_matrices(N, tau_obs, [0])[0]), P)
+            pos = ca.mtimes(ca.DM(derivative_matrices(N, tau_obs, [0])[0]), P)
             for cx, cy, r in obs:
                 opti.subject_to((pos[:, 0] - cx) ** 2 + (pos[:, 1] - cy) ** 2 >= (r * (1 + mrg)) ** 2)
         for i in heads:

@@ -14,6 +14,7 @@ from typing import Any
 
 from flatsim import planning
 from flatsim.params import RobotParams
+from flatsim.planning import models as planning_models
 from flatsim.scenarios.formation_table import expand_formation
 from flatsim.scenarios.resources import check_resources, divides
 from flatsim.scenarios.types import (
@@ -129,7 +130,7 @@ def _followers(top: Table, leader: Leader, controllers: tuple[str, ...]) -> tupl
     needs_flat = "flatness" in controllers
     needs_pid = any(c.startswith("pid") for c in controllers)
     parent, follow = default_of(Follower, "parent"), default_of(Follower, "follow")  # once, not per follower
-    known_models = planning.models.model_names()
+    known_models = planning_models.model_names()
     followers = []
     for i, item in enumerate(raw):
         t = Table(item, f"{top.where}.followers[{i}]", ScenarioError)
@@ -158,7 +159,7 @@ def _poles(t: Table, robot_model: str) -> tuple[float, ...]:
                                             and math.isfinite(p) and p < 0 for p in raw):
         raise t.fail("poles", f"expected a list of negative numbers, got {raw!r}")
     if raw and robot_model != "diffdrive":
-        r = planning.models.resolve(robot_model).relative_degree
+        r = planning_models.resolve(robot_model).relative_degree
         if len(raw) != r:
             raise t.fail("poles", f"model {robot_model!r} has relative degree {r}: give {r} poles, got {len(raw)}")
     return tuple(float(p) for p in raw)
