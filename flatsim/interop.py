@@ -387,3 +387,76 @@ def rest_to_rest(start: ArrayLike, goal: ArrayLike, duration: float | None, para
     """
     plan = planning.rest_to_rest(start, goal, duration, params, **options)
     return system_trajectory(plan, to_flatsys(params, kind=kind))
+
+
+def _decouple(m: Any, x: FloatArray, w: FloatArray, p: Any) -> FloatArray:
+    return np.asarray(m.decouple(x, w, p), dtype=float)
+
+
+def _flat_input(m: Any, x: FloatArray, u: FloatArray, p: Any) -> FloatArray:
+    """``w = F^(r)`` that ``Model.decouple`` maps to ``u`` at ``x``: decouple is affine in ``w``
+    (``u = A(x) w + b(x)``, the decoupling of a flat system), so three evaluations invert it."""
+    b = _decouple(m, x, np.zeros(2), p)
+    A = np.column_stack([_decouple(m, x, e, p) - b for e in np.eye(2)])
+    w: FloatArray = np.asarray(np.linalg.solve(A, u - b), dtype=np.float64)
+    return w
+
+
+def model_flatsys(model_: Any, params: Mapping[str, float] | None = None, *, name: str | None = None) -> Any:
+    """A ``control.flatsys.FlatSystem`` of any model of :mod:`flatsim.models` (issue 16, item 3).
+
+    States the model's *tracking state* (``tracking_state_names``: the state and its dynamic
+    extension, e.g. the car's acceleration; the state itself for a model without one), inputs
+    its tracking inputs, outputs the flat output. The flag of each flat output holds
+    ``F .. F^(r)`` (``r = Model.relative_degree``): ``forward`` takes ``F .. F^(r-1)`` from
+    ``Model.state_to_jet`` and ``F^(r)`` by inverting the affine ``Model.decouple`` (exact,
+    ``epsilon = 0``); ``reverse`` is ``flat_to_tracking_state`` and ``decouple``. That is a
+    static bijection when the tracking state has ``2 r`` entries (the package's models do);
+    otherwise ValueError. ``params`` (a dict by ``Model.param_names``; default the model's)
+    become the system's python-control ``params``, which a call's ``params`` dict overrides.
+    Forward branch only, and away from rest (``F' = 0``, where the maps are singular).
+    """
+    _, flatsys = _require_control()
+    from flatsim.planning.models import resolve
+
+    m = resolve(model_)
+    r = m.relative_degree
+    states = list(getattr(m, "tracking_state_names", m.state_names))
+    inputs = list(getattr(m, "tracking_input_names", m.input_names))
+    n = len(states)
+    if n != 2 * r:
+        raise ValueError(f"model {m.name}: no static flag map (relative degree {r}, {n} tracking states; "
+                         "needs 2 r)")
+    to_state = getattr(m, "flat_to_tracking_state", None)
+    rate = getattr(m, "tracking_dynamics", None) or m.dynamics
+    defaults = dict(getattr(m, "default_params", {}) or {}) | dict(params or {})
+
+    def merged(p: Mapping[str, object] | None) -> dict[str, Any] | None:
+        out = defaults | dict(p or {})
+        return out or None
+
+    def forward(x: ArrayLike, u: ArrayLike, params: Mapping[str, object] | None = None) -> list[FloatArray]:
+        p = merged(params)
+        xa, ua = _vector("x", x, n), _vector("u", u, len(inputs))
+        rows = np.vstack([np.asarray(m.state_to_jet(xa, p), dtype=float), _flat_input(m, xa, ua, p)])
+        return [rows[:, 0], rows[:, 1]]
+
+    def reverse(zflag: Sequence[ArrayLike], params: Mapping[str, object] | None = None
+                ) -> tuple[FloatArray, FloatArray]:
+        p = merged(params)
+        rows = _flag_rows(zflag, r + 1)[: r + 1]
+        if to_state is None:  # the state is the flat parametrisation's (flat_order = r)
+            return np.asarray(m.flat_to_state(rows, p), dtype=float), np.asarray(m.flat_to_input(rows, p),
+                                                                                 dtype=float)
+        x = np.asarray(to_state(rows[:r], p), dtype=float)
+        return x, _decouple(m, x, rows[r], p)
+
+    def update(t: float, x: ArrayLike, u: ArrayLike, params: Mapping[str, object] | None = None) -> FloatArray:
+        return np.asarray(rate(_vector("x", x, n), _vector("u", u, len(inputs)), merged(params)), dtype=float)
+
+    def output(t: float, x: ArrayLike, u: ArrayLike, params: Mapping[str, object] | None = None) -> FloatArray:
+        xa = _vector("x", x, n)[: len(m.state_names)]
+        return np.asarray(m.state_to_flat(xa, merged(params)), dtype=float)
+
+    return flatsys.FlatSystem(forward, reverse, update, output, inputs=inputs, outputs=["F_x", "F_y"],
+                              states=states, params=defaults, name=name or m.name)
