@@ -8,7 +8,11 @@ touched), mutates only that module, runs only that module's fast test subset (ne
 ``--json``.
 
     .venv/bin/python tools/mutants.py --out /tmp/flatsim-mutants            # every shard
-    .venv/bin/python tools/mutants.py --only flatsim/metrics.py --children 2
+    .venv/bin/python tools/mutants.py --only flatsim/metrics.py --children 1
+
+``--children 1`` (the default) leaves the second core of a shared 2-core machine free. The
+package a module belongs to (``flatsim`` or ``derive``) is mutmut's ``source_paths`` for
+its shard; the other top-level folders the tests import are copied unchanged.
 
 Exit status 0 when every shard ran, 2 for an unknown module, 3 when mutmut failed.
 """
@@ -31,6 +35,8 @@ SHARDS: dict[str, list[str]] = {
     "flatsim/integrate.py": ["tests/test_integrate.py", "tests/test_promises.py"],
     "flatsim/angles.py": ["tests/test_promises.py"],
     "flatsim/sim/exogenous.py": ["tests/test_exogenous.py", "tests/test_promises.py"],
+    "flatsim/formations.py": ["tests/test_facts_formations.py"],
+    "flatsim/io.py": ["tests/test_facts_io.py"],
 }
 
 _STATUS = re.compile(r"^\s*(\S+):\s+(killed|survived|timeout|suspicious|no tests|skipped|segfault|not checked)\s*$")
@@ -47,12 +53,21 @@ def _copy_repo(dest: Path) -> None:
             shutil.copy2(src, dst)
 
 
+#: top-level folders the tests import; the one holding the shard's module is mutated, the others copied
+PACKAGES = ("flatsim", "derive", "generated", "review")
+
+
 def _config(module: str, tests: list[str]) -> str:
+    """The ``[tool.mutmut]`` table of one shard: its package is the source path, the rest is copied."""
+    package = module.split("/", 1)[0]
+    if package not in PACKAGES:
+        raise ValueError(f"module: {module!r} is not under {', '.join(PACKAGES)}")
     quoted = ", ".join(json.dumps(t) for t in [*tests, "-x", "-q", "-p", "no:cacheprovider"])
-    return ("\n[tool.mutmut]\nsource_paths = [\"flatsim\"]\n"
+    copied = ", ".join(json.dumps(p) for p in PACKAGES if p != package)
+    return (f"\n[tool.mutmut]\nsource_paths = [{json.dumps(package)}]\n"
             f"only_mutate = [{json.dumps(module)}]\n"
             f"pytest_add_cli_args_test_selection = [{quoted}]\n"
-            "also_copy = [\"generated\", \"derive\", \"review\"]\n")
+            f"also_copy = [{copied}]\n")
 
 
 def run_shard(module: str, tests: list[str], out: Path, children: int) -> dict[str, object]:
@@ -87,7 +102,7 @@ def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--out", type=Path, default=Path("/tmp/flatsim-mutants"), help="scratch folder for the copies")
     ap.add_argument("--only", action="append", default=[], help="a module of SHARDS (repeatable)")
-    ap.add_argument("--children", type=int, default=2, help="parallel mutmut workers")
+    ap.add_argument("--children", type=int, default=1, help="parallel mutmut workers (1 leaves a core free)")
     ap.add_argument("--json", type=Path, default=None, help="write the counts and surviving diffs here")
     args = ap.parse_args(argv)
     unknown = [m for m in args.only if m not in SHARDS]
