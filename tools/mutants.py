@@ -37,6 +37,8 @@ SHARDS: dict[str, list[str]] = {
     "flatsim/sim/exogenous.py": ["tests/test_exogenous.py", "tests/test_promises.py"],
     "flatsim/formations.py": ["tests/test_facts_formations.py"],
     "flatsim/io.py": ["tests/test_facts_io.py"],
+    "flatsim/sweep/expansion.py": ["tests/test_facts_sweep_expansion.py"],
+    "flatsim/planning/polynomial.py": ["tests/test_facts_polynomial.py"],
 }
 
 _STATUS = re.compile(r"^\s*(\S+):\s+(killed|survived|timeout|suspicious|no tests|skipped|segfault|not checked)\s*$")
