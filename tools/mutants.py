@@ -39,6 +39,7 @@ SHARDS: dict[str, list[str]] = {
     "flatsim/io.py": ["tests/test_facts_io.py"],
     "flatsim/sweep/expansion.py": ["tests/test_facts_sweep_expansion.py"],
     "flatsim/planning/polynomial.py": ["tests/test_facts_polynomial.py"],
+    "flatsim/planning/limits.py": ["tests/test_facts_limits.py"],
 }
 
 _STATUS = re.compile(r"^\s*(\S+):\s+(killed|survived|timeout|suspicious|no tests|skipped|segfault|not checked)\s*$")
