@@ -21,10 +21,13 @@ A = 1 / math.sqrt(2)
     ("line", 3, 0.5, [[0, 0.5], [0, -0.5], [0, 1.0]]),                     # left, right, left again
     ("column", 2, 0.3, [[-0.3, 0], [-0.6, 0]]),
     ("wedge", 3, 1.0, [[-A, A], [-A, -A], [-2 * A, 2 * A]]),               # arms at 45 degrees
+    ("wedge", 2, 0.5, [[-A / 2, A / 2], [-A / 2, -A / 2]]),
     ("circle", 1, 0.7, [[-0.7, 0]]),                                       # right behind
     ("circle", 2, 0.7, [[-0.7, 0], [0.7, 0]]),                             # chord 1.4 > spacing
     ("circle", 4, 1.0, [[-1, 0], [0, -1], [1, 0], [0, 1]]),                # radius max(1, 1/sqrt 2) = 1
-    ("grid", 3, 1.0, [[0, 1], [-1, 0], [-1, 1]]),                          # 2 columns, leader at (0, 0)
+    ("grid", 1, 0.5, [[0, 0.5]]),                                          # 2 columns, leader at (0, 0)
+    ("grid", 3, 1.0, [[0, 1], [-1, 0], [-1, 1]]),
+    ("grid", 4, 1.0, [[0, -1], [0, 1], [-1, -1], [-1, 0]]),                # 3 columns, leader in the middle
     ("grid", 8, 0.5, [[0, -0.5], [0, 0.5], [-0.5, -0.5], [-0.5, 0], [-0.5, 0.5], [-1, -0.5], [-1, 0], [-1, 0.5]]),
 ])
 def test_shape_offsets_by_hand(shape, n, spacing, expected):
@@ -110,8 +113,8 @@ def test_a_follower_on_its_parent_is_refused(off, par, who):
 
 
 def test_l_phi_to_offsets_resolves_parents_listed_after_their_children():
-    # follower 1 references follower 2, which references the leader: both 1 m behind their parent
-    np.testing.assert_allclose(fm.l_phi_to_offsets(np.array([[1.0, 0.0], [1.0, 0.0]]), [2, 0]), [[-2, 0], [-1, 0]])
+    # follower 1 references follower 2, which references the leader: 1 m and 0.5 m behind their parent
+    np.testing.assert_allclose(fm.l_phi_to_offsets(np.array([[1.0, 0.0], [0.5, 0.0]]), [2, 0]), [[-1.5, 0], [-0.5, 0]])
     # bearing pi/2: p_parent - l (0, 1), i.e. to the right
     np.testing.assert_allclose(fm.l_phi_to_offsets(np.array([[0.5, math.pi / 2]]), [0]), [[0, -0.5]], atol=1e-15)
 
