@@ -109,9 +109,9 @@ def params_array(params: ParamsLike | None) -> FloatArray:
     low = arr.reshape(-1, 5).min(axis=0)
     for i, name in enumerate(_PARAM_NAMES):
         if name == "d" and low[i] < 0:
-            raise ValueError(f"params.d must be >= 0, got {low[i]!r}")
+            raise ValueError(f"params.d must be >= 0, got {float(low[i])!r}")
         if name != "d" and low[i] <= 0:
-            raise ValueError(f"params.{name} must be > 0, got {low[i]!r}")
+            raise ValueError(f"params.{name} must be > 0, got {float(low[i])!r}")
     return arr
 
 

@@ -17,7 +17,7 @@ import pytest
 
 from flatsim import RobotParams
 from flatsim import planning as pl
-from flatsim.planning.limits import Limits, LimitReport, Peak, check_limits, min_duration
+from flatsim.planning.limits import LimitReport, Limits, Peak, check_limits, min_duration
 from flatsim.planning.polynomial import quintic
 
 D = math.hypot(1.5, 0.5)
