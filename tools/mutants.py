@@ -40,6 +40,7 @@ SHARDS: dict[str, list[str]] = {
     "flatsim/sweep/expansion.py": ["tests/test_facts_sweep_expansion.py"],
     "flatsim/planning/polynomial.py": ["tests/test_facts_polynomial.py"],
     "flatsim/planning/limits.py": ["tests/test_facts_limits.py"],
+    "flatsim/model.py": ["tests/test_facts_model.py"],
 }
 
 _STATUS = re.compile(r"^\s*(\S+):\s+(killed|survived|timeout|suspicious|no tests|skipped|segfault|not checked)\s*$")
