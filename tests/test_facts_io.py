@@ -8,6 +8,8 @@ messages are the documented ones; hashes are recomputed here with :mod:`hashlib`
 
 from __future__ import annotations
 
+import ctypes
+import errno
 import fcntl
 import hashlib
 import json
@@ -55,6 +57,16 @@ def test_write_atomic_failure_keeps_the_old_file_and_no_temporary(tmp_path, exc)
     assert path.read_text() == "old" and [p.name for p in tmp_path.iterdir()] == ["a.txt"]
 
 
+def test_write_atomic_failure_when_the_writer_removed_its_temporary(tmp_path):
+    def gone(p: Path) -> None:
+        p.unlink()
+        raise RuntimeError("writer failed")
+
+    with pytest.raises(RuntimeError, match="^writer failed$"):  # not a FileNotFoundError from the cleanup
+        io.write_atomic(tmp_path / "a.txt", gone)
+    assert list(tmp_path.iterdir()) == []
+
+
 def test_write_text_is_utf8_and_write_json_is_indented_with_a_newline(tmp_path):
     io.write_text(tmp_path / "t.md", "phi = \u03c0")
     assert (tmp_path / "t.md").read_bytes() == b"phi = \xcf\x80"
@@ -92,7 +104,7 @@ def test_long_unsafe_name_is_shown_cut_at_40_characters():
         io.check_name("/" * 50, "scenario")
 
 
-@pytest.mark.parametrize("text", ["metrics.json", "follower1.png", "a" * 100, "x-y_z+1.tar"])
+@pytest.mark.parametrize("text", ["metrics.json", "follower1.png", "a" * 100, "x-y_z+1.tar", "Follower1.PNG"])
 def test_safe_filenames_are_kept(text):
     assert io.safe_filename(text) == text
 
@@ -104,9 +116,17 @@ def test_safe_filenames_are_kept(text):
     ("", "unnamed-{}"),
     ("/.png", "_-{}.png"),
     ("a b.toolong", "a_b.toolong-{}"),    # an extension is 1 to 5 letters or digits; dots are kept
+    ("a b.PNG", "a_b-{}.PNG"),            # upper-case extensions too
+    ("X/y.png", "X_y-{}.png"),            # only dots and dashes are stripped from the front
 ])
 def test_unsafe_filenames_are_cleaned_and_hashed(text, expected):
     assert io.safe_filename(text) == expected.format(_digest(text))
+
+
+def test_a_name_with_an_undecodable_byte_still_gets_a_file_name():
+    text = "robot\udcff.png"  # os.fsdecode of the byte 0xff: a lone surrogate
+    digest = hashlib.sha256(text.encode("utf-8", "surrogatepass")).hexdigest()[:10]
+    assert io.safe_filename(text) == f"robot_-{digest}.png"
 
 
 def test_long_filenames_are_cut_to_max_len_with_their_extension():
@@ -124,10 +144,11 @@ def test_confined_keeps_names_inside_and_refuses_a_link_out(tmp_path):
     outside.mkdir()
     root = tmp_path / "root"
     root.mkdir()
-    (root / "f.png").symlink_to(outside / "f.png")
+    name = "f" * 44 + ".png"
+    (root / name).symlink_to(outside / "f.png")
     with pytest.raises(ValueError) as err:
-        io.confined(root, "f.png")
-    assert str(err.value) == f"output: file name 'f.png' leaves the output directory {root}"
+        io.confined(root, name)
+    assert str(err.value) == f"output: file name {'f' * 40!r} leaves the output directory {root}"
 
 
 # ---------------------------------------------------------------- output directories
@@ -187,7 +208,7 @@ def test_output_dir_may_hold_only_result_files(tmp_path):
     assert str(err.value) == (f"--dir: {out} holds metrics.json.bak, notes.txt, sub.png and 1 more, not written by "
                               "flatsim; the result folder is replaced as a whole, so choose a new or empty folder")
     (out / "zz").unlink()
-    with pytest.raises(ValueError, match=r"holds metrics.json.bak, notes.txt, sub.png, not written"):
+    with pytest.raises(ValueError, match=r"^--out: .* holds metrics.json.bak, notes.txt, sub.png, not written"):
         io.check_output_dir(out)
 
 
@@ -277,6 +298,26 @@ def test_exchange_swaps_two_directories(tmp_path):
     (a / "in_a").write_text("")
     assert io._exchange(a, b) is True
     assert [p.name for p in b.iterdir()] == ["in_a"] and list(a.iterdir()) == []
+    ctypes.set_errno(0)  # the errno read must be the call's own, not a stale one
     with pytest.raises(OSError) as err:
         io._exchange(a, tmp_path / "missing")
-    assert err.value.errno == 2 and err.value.filename == str(tmp_path / "missing")
+    assert err.value.errno == errno.ENOENT and err.value.filename == str(tmp_path / "missing")
+    assert err.value.strerror == os.strerror(errno.ENOENT)
+    (b / "sub").mkdir()
+    assert io._exchange(b, b / "sub") is False  # EINVAL (a directory into itself): left to the fallback
+
+
+def test_exchange_resolves_relative_paths_from_the_working_directory(tmp_path, monkeypatch):
+    monkeypatch.chdir(tmp_path)
+    Path("a").mkdir()
+    Path("b").mkdir()
+    (Path("a") / "in_a").write_text("")
+    assert io._exchange(Path("a"), Path("b")) is True and (tmp_path / "b" / "in_a").exists()
+
+
+def test_exchange_is_false_without_renameat2(monkeypatch):
+    def no_libc(*args, **kwargs):
+        raise OSError("no libc")
+
+    monkeypatch.setattr(io.ctypes, "CDLL", no_libc)
+    assert io._exchange(Path("/nonexistent/a"), Path("/nonexistent/b")) is False
