@@ -41,6 +41,7 @@ SHARDS: dict[str, list[str]] = {
     "flatsim/planning/polynomial.py": ["tests/test_facts_polynomial.py"],
     "flatsim/planning/limits.py": ["tests/test_facts_limits.py"],
     "flatsim/model.py": ["tests/test_facts_model.py"],
+    "flatsim/control.py": ["tests/test_facts_control.py"],
 }
 
 _STATUS = re.compile(r"^\s*(\S+):\s+(killed|survived|timeout|suspicious|no tests|skipped|segfault|not checked)\s*$")
