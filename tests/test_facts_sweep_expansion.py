@@ -192,3 +192,34 @@ def test_code_version_hashes_every_python_file_and_only_those(tmp_path, monkeypa
     assert version() == without  # no generated package: the flatsim sources alone
     monkeypatch.delattr(flatsim, "__version__")
     assert version().startswith("unknown+")
+
+
+@pytest.mark.parametrize(("where", "message"), [
+    ("base", "sweep.base.followers[9].l: index [9] out of range (the list has 2 items)"),
+    ("set", "sweep.studies[0].set.followers[9].l: index [9] out of range (the list has 2 items)"),
+    ("vary", "sweep.studies[0].vary[0].key: followers[9].l: index [9] out of range (the list has 2 items)"),
+])
+def test_a_bad_key_names_the_table_it_came_from(where, message):
+    bad = {"followers[9].l": 1.0}
+    if where == "base":
+        s = _sweep(Study("s", (EPS,)), base=bad)
+    elif where == "set":
+        s = _sweep(Study("s", (EPS,), set=bad))
+    else:
+        s = _sweep(Study("s", (Vary("l", ("followers[9].l",), values=(1.0,)),)))
+    with pytest.raises(SweepError) as err:
+        list(ex.study_runs(s, 0, s.studies[0], 0))
+    assert str(err.value) == message
+
+
+def test_validate_run_names_the_scenario_by_study_and_run():
+    (run,) = ex.expand(_sweep(Study("a", (Vary("eps", ("control.epsilon",), values=(0.02,)),))))
+    assert ex.validate_run(dataclasses.replace(run, run=7), "w").source == "a:7"
+
+
+def test_the_fingerprint_does_not_depend_on_the_order_of_keys():
+    s = _sweep(Study("a", (EPS,)))
+    runs = ex.expand(s)
+    reordered = [dataclasses.replace(r, mapping=dict(reversed(list(r.mapping.items())))) for r in runs]
+    assert list(reordered[0].mapping) != list(runs[0].mapping)
+    assert [c.fingerprint for c in ex.chunks(s, reordered)] == [c.fingerprint for c in ex.chunks(s, runs)]
