@@ -42,6 +42,8 @@ SHARDS: dict[str, list[str]] = {
     "flatsim/planning/limits.py": ["tests/test_facts_limits.py"],
     "flatsim/model.py": ["tests/test_facts_model.py"],
     "flatsim/control.py": ["tests/test_facts_control.py"],
+    "flatsim/sim/plant.py": ["tests/test_facts_plant_references.py"],
+    "flatsim/sim/references.py": ["tests/test_facts_plant_references.py"],
 }
 
 _STATUS = re.compile(r"^\s*(\S+):\s+(killed|survived|timeout|suspicious|no tests|skipped|segfault|not checked)\s*$")
