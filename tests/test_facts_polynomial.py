@@ -125,3 +125,11 @@ def test_hermite_input_errors(start, goal, gear, message):
     with pytest.raises(ValueError) as err:
         poly.hermite(start, goal, 1.0, gear=gear)
     assert str(err.value) == message
+
+
+def test_rest_at_the_goal_is_exact_in_the_expansion_about_the_goal():
+    # the low coefficients about t = T are the goal rows themselves: a rest gives exact zeros, not rounding
+    traj = poly.quintic((0.1, 0.2), (1.5, 0.5), 15.0)
+    np.testing.assert_array_equal(traj.right_coeffs[0][:, :3], [[1.5, 0.0, 0.0], [0.5, 0.0, 0.0]])
+    np.testing.assert_array_equal(traj.coeffs[0][:, :3], [[0.1, 0.0, 0.0], [0.2, 0.0, 0.0]])
+    np.testing.assert_array_equal(traj.eval([15.0], 2)[0], [[1.5, 0.5], [0.0, 0.0], [0.0, 0.0]])
