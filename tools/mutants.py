@@ -40,6 +40,7 @@ SHARDS: dict[str, list[str]] = {
     "flatsim/sweep/expansion.py": ["tests/test_facts_sweep_expansion.py"],
     "flatsim/planning/polynomial.py": ["tests/test_facts_polynomial.py"],
     "flatsim/planning/limits.py": ["tests/test_facts_limits.py"],
+    "flatsim/planning/heading_aware.py": ["tests/test_facts_heading_aware.py"],
     "flatsim/model.py": ["tests/test_facts_model.py"],
     "flatsim/control.py": ["tests/test_facts_control.py"],
     "flatsim/sim/plant.py": ["tests/test_facts_plant_references.py"],
