@@ -121,11 +121,20 @@ def test_recording_interval_subsamples_the_same_trajectory():
 
 
 def test_closest_approach_and_safety_warning():
-    """A column 0.3 m apart is closer than a 0.5 m safety radius from the start."""
-    sc = formation(3, "column", spacing=0.3, duration=1.0, safety_radius=0.5)
+    """A column 0.3 m apart is closer than a 0.5 m safety radius from the start.
+
+    Started in formation with the leader aligned with its straight plan, every follower
+    meets its reference from t = 0 and the column translates rigidly along the line: the
+    closest approach is the spacing itself, 0.3 m, between two neighbours in the column.
+    """
+    sc = formation(3, "column", spacing=0.3, duration=1.0, safety_radius=0.5, leader=ALIGNED)
     m = simulate.run(sc).metrics
     team = m["team"]["flatness"]
-    assert team["min_distance"] <= 0.3 + 1e-9 and team["first_below_safety_radius"] == 0.0
+    assert team["min_distance"] == pytest.approx(0.3, abs=1e-6) and team["first_below_safety_radius"] == 0.0
+    a, b = sorted(team["min_distance_pair"])
+    assert {a, b} <= {"leader", "follower1", "follower2", "follower3"} and a != b
+    order = ["leader", "follower1", "follower2", "follower3"]
+    assert abs(order.index(a) - order.index(b)) == 1  # neighbours in the column
     assert len(metrics.safety_warnings(m)) == 1
 
 

@@ -76,13 +76,23 @@ def test_seeded_perturbations_are_reproducible_across_backends():
 
 
 def test_torque_limit_is_respected_and_reported():
+    """The saturated time is the time the recorded torque sits at the limit, and it is bounded by
+    the run without the limit: there the controller asks for more than 0.02 N m for 1.97 s, so
+    the limited follower, which falls further behind, is saturated at least that long, and at most
+    for every recorded interval but the first (the torques start at rest)."""
     sc = from_mapping(thesis(duration=2.0, plant="torque", perturbations={"torque_limit": 0.02}))
     r = simulate.run(sc)
     for variant in sc.controllers:
         for tau in r.torques[variant].values():
             assert np.max(np.abs(tau)) <= 0.02 + 1e-15
     m = r.metrics["controllers"]["flatness"]["follower2"]["torque"]
-    assert m["max_abs"] == pytest.approx(0.02) and 0 < m["saturated_time"] <= 2.0
+    tau = np.abs(r.torques["flatness"]["follower2"]).max(axis=1)
+    at_limit = float(np.sum(np.diff(r.time)[tau[:-1] >= 0.02 * (1 - 1e-9)]))
+    assert m["max_abs"] == pytest.approx(0.02) and m["saturated_time"] == pytest.approx(at_limit, abs=1e-12)
+    free = simulate.run(from_mapping(thesis(duration=2.0, plant="torque", controllers=["flatness"])))
+    tau_free = np.abs(free.torques["flatness"]["follower2"]).max(axis=1)
+    asked = float(np.sum(np.diff(free.time)[tau_free[:-1] > 0.02]))
+    assert 1.0 < asked <= m["saturated_time"] <= 2.0 - (r.time[1] - r.time[0]) + 1e-12
 
 
 def test_torque_plant_without_perturbations_tracks_exactly_from_exact_start():
