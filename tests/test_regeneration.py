@@ -1,4 +1,13 @@
-"""generated/ is exactly what the derivation produces; hand edits are caught."""
+"""generated/ is current: exactly what ``python -m derive`` renders now, with no hand edit.
+
+This is a freshness check of committed files, not a test of the numbers in them. It
+passes for wrong physics as long as ``generated/`` was re-derived from it (``make derive``),
+and it fails after a correct change of derive/ until it is re-derived. The numbers are
+tested elsewhere against independent facts: the maps in tests/test_facts_model.py,
+tests/test_model_physics.py, tests/test_symbolic_vs_numeric.py, the derivation in
+tests/test_facts_derive.py and tests/test_flatness.py. It is excluded from every mutation
+shard (tools/mutants.py) for the same reason.
+"""
 
 from __future__ import annotations
 
@@ -24,12 +33,14 @@ def rendered() -> dict[str, str]:
     return render()
 
 
-def test_generated_is_reproduced_byte_for_byte(rendered):
+@pytest.mark.slow
+def test_generated_is_current_byte_for_byte(rendered):
     problems = compare(rendered, GENERATED)
     assert not problems, "\n".join(problems)
 
 
-def test_hand_edit_is_detected_with_instructions(rendered, tmp_path):
+@pytest.mark.slow
+def test_a_hand_edit_makes_generated_stale_with_instructions(rendered, tmp_path):
     copy = tmp_path / "generated"
     shutil.copytree(GENERATED, copy)
     target = copy / "numpy_model.py"
@@ -39,7 +50,8 @@ def test_hand_edit_is_detected_with_instructions(rendered, tmp_path):
     assert "numpy_model.py" in problems[0] and "make derive" in problems[0]
 
 
-def test_check_command_exits_nonzero_on_stale_folder(tmp_path):
+@pytest.mark.slow
+def test_check_command_exits_nonzero_when_generated_is_stale(tmp_path):
     copy = tmp_path / "generated"
     shutil.copytree(GENERATED, copy)
     (copy / "EQUATIONS.md").write_text("edited by hand\n")
@@ -51,8 +63,9 @@ def test_check_command_exits_nonzero_on_stale_folder(tmp_path):
     assert "EQUATIONS.md" in proc.stderr and "make derive" in proc.stderr
 
 
-def test_derive_imports_no_flatsim_and_reproduces_generated():
-    """derive is SymPy only: with flatsim (and the review stage) unimportable it renders everything."""
+@pytest.mark.slow
+def test_derive_renders_the_current_generated_without_flatsim():
+    """derive is SymPy only: with flatsim (and the review stage) unimportable it renders the current files."""
     code = (
         "import sys\n"
         "for name in ('flatsim', 'review', 'generated'):\n"
@@ -68,7 +81,7 @@ def test_derive_imports_no_flatsim_and_reproduces_generated():
     assert proc.returncode == 0, proc.stderr[-2000:]
 
 
-def test_manifest_hashes_every_input():
+def test_manifest_lists_every_derive_source():
     manifest = json.loads((GENERATED / MANIFEST).read_text())
     sources = {p.relative_to(ROOT).as_posix() for p in (ROOT / "derive").rglob("*.py")}
     assert set(manifest["sources"]) == sources  # every derive module, subpackages included
@@ -76,7 +89,7 @@ def test_manifest_hashes_every_input():
     assert manifest["versions"]["sympy"] == PINNED["sympy"]
 
 
-def test_manifest_hashes_every_file():
+def test_manifest_hashes_match_the_current_files():
     manifest = json.loads((GENERATED / MANIFEST).read_text())
     assert manifest["files"], "manifest lists no files"
     for name, digest in manifest["files"].items():
