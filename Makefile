@@ -90,7 +90,11 @@ clean:
 
 # Mutation testing (issue 18, tools/mutants.py): mutmut over the core modules, one shard per module, the regeneration
 # check excluded; the table of docs/MUTATION.md comes from this output.
+MUTANTSENV := $(VENV)/.mutants-installed
+$(MUTANTSENV): pyproject.toml setup.py $(DEV)
+	$(PY) -m pip install -q -e '.[test,mutants]'
+	touch $@
+
 .PHONY: mutants
-mutants: $(DEV)
-	$(PY) -c "import mutmut" 2>/dev/null || $(PY) -m pip install -q 'mutmut==3.8.1'
+mutants: $(MUTANTSENV)
 	$(PY) tools/mutants.py --out /tmp/flatsim-mutants --json /tmp/flatsim-mutants/mutants.json
