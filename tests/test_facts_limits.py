@@ -78,7 +78,8 @@ def test_peak_ok_within_a_relative_1e9_and_worst_picks_the_largest_ratio():
 @pytest.mark.parametrize(("which", "expected_a"), [
     ({"v": V_PEAK / 2}, 2.0),
     ({"wheel_speed": V_PEAK / P.r / 3}, 3.0),
-    ({"torque": TAU_PEAK / 4}, 2.0),                              # torques scale as 1/a^2
+    ({"torque": TAU_PEAK / 9}, 3.0),                              # torques scale as 1/a^2
+    ({"v": 2 * V_PEAK}, 0.5),                                     # a loose limit: a shorter plan
     ({"v": V_PEAK / 1.5, "torque": TAU_PEAK / 4}, 2.0),           # the binding limit wins
     ({"v": V_PEAK / 2.5, "torque": TAU_PEAK / 4, "omega": 1.0}, 2.5),
 ])
@@ -124,3 +125,21 @@ def test_limits_validation_and_coercion():
     with pytest.raises(ValueError) as err:
         Limits.coerce([1.0])  # type: ignore[arg-type]
     assert str(err.value) == "limits: expected Limits, a mapping or None, got list"
+
+
+def test_the_robot_parameters_enter_the_peaks():
+    # eq 11: wheel rates scale as 1 / r; eq 19 on a straight line: torques as r m
+    rep = check_limits(pl.thesis_plan(), RobotParams(m=22.0, r=0.05))
+    assert rep.peaks["wheel_speed"].value == pytest.approx(V_PEAK / 0.05, rel=1e-12)
+    assert rep.peaks["torque"].value == pytest.approx(4 * TAU_PEAK, rel=1e-9)
+    assert rep.peaks["v"].value == pytest.approx(V_PEAK, rel=1e-12)
+    T = min_duration(pl.thesis_plan(), RobotParams(m=22.0, r=0.05), limits={"torque": TAU_PEAK})
+    assert T == pytest.approx(15 * 2, rel=1e-8)  # 4 x the torque: twice the duration
+
+
+@pytest.mark.parametrize("samples", [400, 3])
+def test_every_piece_is_searched_and_the_higher_later_peak_wins(samples):
+    # the thesis line, then a 2 s quintic of 1 m: speed peaks 0.198 m/s at 7.5 s and 15/16 m/s at 16 s
+    c = pl.chain([pl.thesis_plan(), quintic((1.5, 0.5), (2.5, 0.5), 2.0)])
+    v = check_limits(c, samples_per_piece=samples).peaks["v"]
+    assert v.value == pytest.approx(15 / 16, rel=1e-12) and v.time == pytest.approx(16.0, abs=1e-6)
