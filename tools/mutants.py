@@ -82,7 +82,7 @@ def _config(module: str, tests: list[str]) -> str:
             f"also_copy = [{copied}]\n")
 
 
-def run_shard(module: str, tests: list[str], out: Path, children: int) -> dict[str, object]:
+def run_shard(module: str, tests: list[str], out: Path, children: int, diffs: bool = False) -> dict[str, object]:
     """Mutate ``module`` in a scratch copy under ``out`` and count mutants by status."""
     work = out / module.replace("/", "_").removesuffix(".py")
     if work.exists():
@@ -104,9 +104,9 @@ def run_shard(module: str, tests: list[str], out: Path, children: int) -> dict[s
     for s in status.values():
         counts[s] = counts.get(s, 0) + 1
     survivors = sorted(k for k, s in status.items() if s != "killed")
-    diffs = {k: subprocess.run([*mutmut, "show", k], cwd=work, capture_output=True, text=True).stdout
-             for k in survivors}
-    return {"module": module, "tests": tests, "counts": counts, "total": len(status), "survivors": diffs}
+    shown = {k: subprocess.run([*mutmut, "show", k], cwd=work, capture_output=True, text=True).stdout
+             if diffs else status[k] for k in survivors}  # `mutmut show NAME` in the shard's folder gives the diff
+    return {"module": module, "tests": tests, "counts": counts, "total": len(status), "survivors": shown}
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -115,7 +115,8 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--out", type=Path, default=Path("/tmp/flatsim-mutants"), help="scratch folder for the copies")
     ap.add_argument("--only", action="append", default=[], help="a module of SHARDS (repeatable)")
     ap.add_argument("--children", type=int, default=1, help="parallel mutmut workers (1 leaves a core free)")
-    ap.add_argument("--json", type=Path, default=None, help="write the counts and surviving diffs here")
+    ap.add_argument("--json", type=Path, default=None, help="write the counts and the survivors here")
+    ap.add_argument("--diffs", action="store_true", help="store each survivor's diff (one `mutmut show` each)")
     args = ap.parse_args(argv)
     unknown = [m for m in args.only if m not in SHARDS]
     if unknown:
@@ -125,7 +126,7 @@ def main(argv: list[str] | None = None) -> int:
     reports = []
     try:
         for module in args.only or list(SHARDS):
-            reports.append(run_shard(module, SHARDS[module], args.out.resolve(), args.children))
+            reports.append(run_shard(module, SHARDS[module], args.out.resolve(), args.children, args.diffs))
     except RuntimeError as exc:
         print(str(exc), file=sys.stderr)
         return 3
