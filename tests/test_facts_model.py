@@ -277,3 +277,138 @@ def test_function_tables_list_every_generated_map():
     np.testing.assert_allclose(model.numpy_functions()["wheel_speeds"](np.array([[1.0, 0.0]]), np.array([M, I_, B, D,
                                                                                                           R])),
                                [[1 / R, 1 / R]])
+
+
+P2 = np.array([[2.0, 0.5, 0.2, 0.1, 0.05], [3.0, 0.6, 0.3, 0.0, 0.04]])  # two parameter rows, not Table 3
+
+#: every wrapper: its arguments (name, last-axis size, a valid value) in the order the errors name them
+WRAPPERS = [
+    (model.dynamics, [("state", 5), ("torque", 2), ("params", 5)]),
+    (model.inverse_dynamics, [("state", 5), ("rates", 2), ("params", 5)]),
+    (model.constraint_force, [("state", 5), ("torque", 2), ("params", 5)]),
+    (model.state_to_flat, [("state", 5), ("torque", 2), ("params", 5)]),
+    (model.kin_dynamics, [("state", 4), ("inputs", 2)]),
+    (model.kin_state_to_flat, [("state", 4), ("inputs", 2)]),
+    (model.formation_measure, [("leader_pose", 3), ("follower_position", 2)]),
+]
+
+
+def _valid(name: str, n: int, batch: tuple[int, ...]) -> np.ndarray:
+    if name == "params":
+        return np.broadcast_to(P2[0], batch + (5,)).copy()
+    out = np.full(batch + (n,), 0.3)
+    if name == "state":
+        out[..., 3] = 0.7  # moving
+    return out
+
+
+@pytest.mark.parametrize(("fn", "args"), WRAPPERS, ids=[f.__name__ for f, _ in WRAPPERS])
+def test_every_argument_is_named_in_shape_and_batch_errors(fn, args):
+    for k, (name, n) in enumerate(args):
+        values = [_valid(a, m, ()) for a, m in args]
+        values[k] = np.zeros(n + 1)
+        with pytest.raises(ValueError) as err:
+            fn(*values)
+        got = str(err.value)
+        expected = (f"params: expected shape (..., 5) [m, I, b, d, r], got ({n + 1},)" if name == "params"
+                    else f"{name}: expected shape (..., {n}), got ({n + 1},)")
+        assert got == expected
+        values = [_valid(a, m, (2,)) for a, m in args]
+        values[k] = _valid(name, n, (3,))
+        with pytest.raises(ValueError) as err:
+            fn(*values)
+        shapes = ", ".join(f"{a} {v.shape}" for (a, _), v in zip(args, values, strict=True))
+        assert str(err.value) == f"{' and '.join(a for a, _ in args)}: batch shapes do not broadcast ({shapes})"
+
+
+def test_decouplers_name_their_arguments():
+    x4, x5 = np.array([[0, 0, 0.3, 0.7]] * 2), np.array([[0, 0, 0.3, 0.7, 0.1]] * 2)
+    d2, d3 = np.ones((2, 2)), np.ones((3, 2))
+    for call, message in [
+        (lambda: model.kin_decouple(x4, d3, 0.1), "state and delta: batch shapes do not broadcast (state (2, 4), delta "
+                                                  "(3, 2))"),
+        (lambda: model.kin_decouple(x4, d2, [0.1, 0.1, 0.1]),
+         "state and epsilon: batch shapes do not broadcast (state (2,), epsilon (3,))"),
+        (lambda: model.kin_decouple_rate(x4, d2, d3, 0.1),
+         "state and delta and delta_dot: batch shapes do not broadcast (state (2, 4), delta (2, 2), delta_dot (3, 2))"),
+        (lambda: model.kin_decouple_rate(x4, d3, d2, 0.1),
+         "state and delta and delta_dot: batch shapes do not broadcast (state (2, 4), delta (3, 2), delta_dot (2, 2))"),
+        (lambda: model.kin_decouple_rate(x4, d2, np.ones(3), 0.1), "delta_dot: expected shape (..., 2), got (3,)"),
+        (lambda: model.kin_decouple(np.ones(5), d2[0], 0.1), "state: expected shape (..., 4), got (5,)"),
+        (lambda: model.kin_decouple(x4[0], np.ones(3), 0.1), "delta: expected shape (..., 2), got (3,)"),
+        (lambda: model.torque_decouple(x5, np.ones(3), d2, 0.1),
+         "state and a and mu: batch shapes do not broadcast (state (2, 5), a (3, 1), mu (2, 2))"),
+        (lambda: model.torque_decouple(x5, np.ones(2), d3, 0.1),
+         "state and a and mu: batch shapes do not broadcast (state (2, 5), a (2, 1), mu (3, 2))"),
+        (lambda: model.torque_decouple(np.ones(4), 1.0, d2[0], 0.1), "state: expected shape (..., 5), got (4,)"),
+        (lambda: model.formation_reference_flat(np.zeros((2, 5, 2)), np.ones((3, 2))),
+         "leader_flat and l_phi: batch shapes do not broadcast (leader_flat (2, 5, 2), l_phi (3, 2))"),
+        (lambda: model.formation_reference_flat(np.zeros((5, 2)), np.ones(3)),
+         "l_phi: expected shape (..., 2), got (3,)"),
+        (lambda: model.formation_reference(np.zeros((4, 2)), np.zeros(4), np.ones(3)),
+         "l_phi: expected shape (..., 2), got (3,)"),
+        (lambda: model.wheel_speeds(np.ones(2), np.ones(2), P2[[0, 0, 0]]),
+         "v and params: batch shapes do not broadcast (v (2, 2), params (3, 5))"),
+        (lambda: model.flat_to_state(np.zeros((2, 4, 2)), P2[[0, 0, 0]]),
+         "flat and params: batch shapes do not broadcast (flat (2, 4, 2), params (3, 5))"),
+    ]:
+        with pytest.raises(ValueError) as err:
+            call()
+        assert str(err.value) == message
+
+
+def test_the_parameters_reach_every_map():
+    # two parameter rows give two different answers, each the one of its row alone
+    x, u = np.array([0.1, 0.2, 0.3, 0.7, 0.4]), np.array([0.05, -0.02])
+    for fn, second in [(model.dynamics, u), (model.inverse_dynamics, u), (model.constraint_force, u),
+                       (model.state_to_flat, u)]:
+        both = fn(x, second, P2)
+        for row in range(2):
+            np.testing.assert_allclose(both[row], fn(x, second, P2[row]), rtol=1e-14)
+        assert not np.allclose(both[0], both[1])
+        assert not np.allclose(both[0], fn(x, second))  # and neither is Table 3
+    np.testing.assert_allclose(model.wheel_speeds(1.0, 1.0, P2), [[(1 + 0.2) / 0.05, (1 - 0.2) / 0.05],
+                                                                  [(1 + 0.3) / 0.04, (1 - 0.3) / 0.04]])
+
+
+def test_state_to_flat_inverts_flat_to_state():
+    flat = np.array([[[0.0, 0.0], [0.5, 0.0], [0.0, 0.05], [-0.005, 0.0]], [[1, 2], [0.3, -0.4], [0.1, 0.2], [0, 0]]])
+    for p in (None, P2[0]):
+        state, torque = model.flat_to_state(flat, p)
+        np.testing.assert_allclose(model.state_to_flat(state, torque, p), flat[:, :3], atol=1e-12)
+    # by hand on a straight line at rest torque 0: F'' = (d omega^2, 0) with omega = 0: zero acceleration
+    np.testing.assert_allclose(model.state_to_flat([1, 2, 0, 0.5, 0], [0, 0]), [[1, 2], [0.5, 0], [0, 0]],
+                               atol=1e-15)
+
+
+def _rot(a: float) -> np.ndarray:
+    return np.array([[math.cos(a), -math.sin(a)], [math.sin(a), math.cos(a)]])
+
+
+@pytest.mark.parametrize("angle", [0.7, -2.0])
+@pytest.mark.parametrize("scale", [1.0, 2.0])
+@pytest.mark.parametrize(("taylor", "expected"), [
+    ([[0, 0], [2, 0], [0, 1], [0, 0]], [0, 0.5, 0, 2, 0]),
+    ([[0, 0], [1, 0], [0, 1], [0, 1]], [0, 1, 2, 1, 0]),
+    ([[0, 0], [1, 0], [1, 1], [0, 1]], [0, 1, 0, 1, 2]),
+])
+def test_rest_limit_is_covariant_under_rotation_and_scaling(taylor, expected, angle, scale):
+    # rotating the path turns the heading by the angle; scaling it scales v_dot, v_ddot only
+    got = model.rest_limit(scale * np.asarray(taylor, float) @ _rot(angle).T, 3)
+    heading = math.atan2(math.sin(expected[0] + angle), math.cos(expected[0] + angle))
+    np.testing.assert_allclose(got, [heading, expected[1], expected[2], scale * expected[3], scale * expected[4]],
+                               atol=1e-12)
+
+
+def test_rest_limit_thresholds_and_a_third_order_rest():
+    # F'' = 1e-8 is below REST_TOL relative to F'''/2 = 1e3 (1e-6): F''' is the first non-zero one, v_dot = 0
+    np.testing.assert_allclose(model.rest_limit([[0, 0], [1e-8, 0], [1e3, 0]], 3, complete=True),
+                               [0, 0, 0, 0, 2e3], atol=1e-12)
+    # with every entry below 1 the threshold is REST_TOL itself: F'' = 1.5e-9 counts, v_dot = 1.5e-9
+    got = model.rest_limit([[0, 0], [1.5e-9, 0], [0.5, 0]], 1, complete=True)
+    assert got[3] == pytest.approx(1.5e-9, rel=1e-9)
+    # F'(s) = s^3 (1, 0): first non-zero F'''' (k = 3, odd): leaving along +x, arriving along -x
+    leaving = model.rest_limit([[0, 0], [0, 0], [0, 0], [1, 0]], 3, complete=True)
+    np.testing.assert_allclose(leaving, [0, 0, 0, 0, 0], atol=1e-15)
+    arriving = model.rest_limit([[-1e-12, 0], [0, 0], [0, 0], [1, 0]], 3, complete=True)  # F' points back
+    np.testing.assert_allclose(arriving, [math.pi, 0, 0, 0, 0], atol=1e-15)
