@@ -73,6 +73,7 @@ def short(tmp_path):
     return path
 
 
+@pytest.mark.slow
 def test_sigkill_at_random_moments_leaves_old_or_new_and_the_next_run_cleans_up(tmp_path, short):
     # reference: a complete run gives the file set of a new result and its duration
     ref = tmp_path / "ref"
@@ -104,6 +105,7 @@ def test_sigkill_at_random_moments_leaves_old_or_new_and_the_next_run_cleans_up(
 
 
 @pytest.mark.parametrize("sig", [signal.SIGINT, signal.SIGTERM])
+@pytest.mark.slow
 def test_interrupt_prints_one_line_exits_130_and_keeps_the_old_result(tmp_path, short, sig):
     out = tmp_path / "out"
     _old(out)

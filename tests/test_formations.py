@@ -147,6 +147,7 @@ def test_closest_approach_of_known_tracks():
     assert d == pytest.approx(0.1) and when == pytest.approx(1.0) and pair == (0, 1)
 
 
+@pytest.mark.slow
 def test_animate_cli_writes_a_gif(tmp_path):
     out = tmp_path / "res"
     sc_path = tmp_path / "s.toml"

@@ -148,6 +148,7 @@ def _cases(tmp: Path) -> dict[str, Path]:
 
 
 @pytest.mark.parametrize("case", ["escape", "huge", "topology", "deep", "dt", "latin1", "fifo", "device"])
+@pytest.mark.slow
 def test_cli_exits_2_with_one_line_and_writes_nothing(tmp_path, case):
     path = _cases(tmp_path)[case]
     out = tmp_path / "out"

@@ -175,6 +175,7 @@ def test_metrics_layout(thesis):
                 assert {"min", "max", "rms", "final"} <= set(robots[f][key])
 
 
+@pytest.mark.slow
 def test_cli_writes_results(tmp_path):
     out = tmp_path / "res"
     other = tmp_path / "other"
@@ -217,6 +218,7 @@ def test_cli_writes_results(tmp_path):
         ({"params": {"m": -11.0}}, "scenario.params.m"),
     ],
 )
+@pytest.mark.slow
 def test_bad_scenario_files_exit_2_with_one_line(tmp_path, patch, field):
 
     base = _thesis_mapping()
@@ -234,6 +236,7 @@ def test_bad_scenario_files_exit_2_with_one_line(tmp_path, patch, field):
     assert (out / "metrics.json").read_text() == "previous\n"
 
 
+@pytest.mark.slow
 def test_malformed_toml_exits_2(tmp_path):
     path = tmp_path / "broken.toml"
     path.write_text("duration = [1,\n")

@@ -196,6 +196,7 @@ def test_rows_are_the_metrics_of_simulate_run(smoke):
             assert r["distance_error_final"] == m["distance_error"]["final"]
 
 
+@pytest.mark.slow
 def test_a_point_at_the_base_value_reproduces_the_base_run(tmp_path):
     """Setting a key to the value it already has changes nothing (the nominal run)."""
     s = sw.load(write(tmp_path / "s.toml", SMALL))
@@ -228,6 +229,7 @@ def test_table_layout_csv_and_parquet_agree(smoke):
 # ----------------------------------------------------------------------------- backends
 
 
+@pytest.mark.slow
 def test_same_seeds_same_table_in_process_on_workers_and_on_dask(smoke, tmp_path):
     s, _, reference = smoke
     sw.run_sweep(s, tmp_path / "workers", workers=2, progress=False)
@@ -238,6 +240,7 @@ def test_same_seeds_same_table_in_process_on_workers_and_on_dask(smoke, tmp_path
     assert (tmp_path / "dask" / "results.csv").read_bytes() == reference
 
 
+@pytest.mark.slow
 def test_cli_dask_local_cluster(smoke, tmp_path, capsys):
     _, _, reference = smoke
     assert main(["sweep", "smoke", "--out", str(tmp_path), "--dask", "local", "--workers", "1",
@@ -250,6 +253,7 @@ def test_cli_dask_local_cluster(smoke, tmp_path, capsys):
 # ----------------------------------------------------------------------------- failures
 
 
+@pytest.mark.slow
 def test_divergence_is_recorded_and_the_sweep_goes_on(tmp_path):
     """dt = 0.05 s is beyond RK4's stability for the PID derivative filter (N = 100 rad/s)."""
     text = SMALL.replace('key = "control.epsilon"\nvalues = [0.01]', 'key = "dt"\nvalues = [0.05, 0.001]')
@@ -304,6 +308,7 @@ def test_a_stale_chunk_is_recomputed(smoke, tmp_path):
     assert (tmp_path / "results.csv").read_bytes() == reference
 
 
+@pytest.mark.slow
 def test_killed_and_resumed_sweep_gives_the_uninterrupted_table(smoke, tmp_path):
     """SIGKILL after the first finished chunk (chunks of one run), then the same command."""
     _, _, reference = smoke
@@ -531,6 +536,7 @@ def _alive(pid: int) -> bool:
 
 
 @pytest.mark.skipif(not Path("/proc/self/stat").exists(), reason="reads the process table in /proc (Linux)")
+@pytest.mark.slow
 def test_a_killed_workers_sweep_leaves_no_worker_behind(tmp_path):
     cmd = [sys.executable, "-m", "flatsim", "sweep", "smoke", "--out", str(tmp_path), "--workers", "2",
            "--chunk-size", "1", "--no-progress"]
