@@ -412,3 +412,33 @@ def test_rest_limit_thresholds_and_a_third_order_rest():
     np.testing.assert_allclose(leaving, [0, 0, 0, 0, 0], atol=1e-15)
     arriving = model.rest_limit([[-1e-12, 0], [0, 0], [0, 0], [1, 0]], 3, complete=True)  # F' points back
     np.testing.assert_allclose(arriving, [math.pi, 0, 0, 0, 0], atol=1e-15)
+
+
+def test_formation_reference_batches_like_single_calls():
+    rng = np.random.default_rng(5)
+    for k in (3, 4):
+        flat, heading = rng.uniform(-1, 1, (2, k, 2)), rng.uniform(-1, 1, (2, k))
+        lp = np.array([[0.5, 0.2], [1.0, -0.3]])
+        both = model.formation_reference(flat, heading, lp)
+        assert both.shape == (2, k, 2)
+        for i in range(2):
+            np.testing.assert_allclose(both[i], model.formation_reference(flat[i], heading[i], lp[i]), rtol=1e-14)
+
+
+def test_decouplers_check_epsilon_against_the_speed_and_batch_every_argument():
+    with pytest.raises(ValueError, match="^epsilon: 0 leaves 1/v unregularised"):
+        model.torque_decouple([0, 0, 0, 0.0, 0.5], 0.1, [0.1, 0.2], 0.0)  # v = 0, omega = 0.5
+    model.torque_decouple([0, 0, 0, 0.5, 0.0], 0.1, [0.1, 0.2], 0.0)  # v != 0: exact inverse allowed
+    x3 = np.array([[0, 0, 0.3, 0.7, 0.1]] * 3)
+    with pytest.raises(ValueError) as err:
+        model.torque_decouple(x3, np.ones(2), np.ones((2, 2)), 0.1)
+    assert str(err.value) == "state and a and mu: batch shapes do not broadcast (state (3, 5), a (2, 1), mu (2, 2))"
+    with pytest.raises(ValueError) as err:
+        model.kin_decouple_rate(x3[:, :4], np.ones((2, 2)), np.ones((2, 2)), 0.1)
+    assert str(err.value) == ("state and delta and delta_dot: batch shapes do not broadcast (state (3, 4), "
+                              "delta (2, 2), delta_dot (2, 2))")
+    for args, message in [((np.ones(5), np.ones(2), np.ones(2)), "state: expected shape (..., 4), got (5,)"),
+                          ((x3[0, :4], np.ones(3), np.ones(2)), "delta: expected shape (..., 2), got (3,)")]:
+        with pytest.raises(ValueError) as err:
+            model.kin_decouple_rate(*args, 0.1)
+        assert str(err.value) == message
