@@ -152,3 +152,19 @@ def test_broadcast_is_the_unicycle_jet():
     _, heading = control.broadcast(B, _col(x, y, th), np.array([v]), np.array([u]), np.array([w]), np.array([ud]),
                                    np.array([wd]), np.array([0.7]))
     assert heading[3][0] == 0.7
+
+
+@pytest.mark.parametrize("th", [0.6, -2.3])
+def test_body_errors_at_any_heading_rotate_back_to_the_world_error(th):
+    # eq 59 is R(theta)^T (p_ref - p): same length, and R(theta) maps it back
+    pose, ref = _col(0.4, -0.2, th), _col(1.1, 0.9)
+    d = np.array([0.7, 1.1])
+    R = np.array([[math.cos(th), -math.sin(th)], [math.sin(th), math.cos(th)]])
+    ex, ey = control.body_errors(B, pose, ref)
+    np.testing.assert_allclose(R @ [ex[0], ey[0]], d, rtol=1e-14)
+    zero = _col(0.0, 0.0)
+    gains = {k: np.array([1.0 if k.startswith("kp") else 0.0]) for k in control.PID_GAINS}
+    out = control.pid_law(B, pose, [ref, zero, zero], np.array([1.0]), zero, [ex, ey], gains, np.array([100.0]),
+                          np.array([1.0]), np.array([0.0]))
+    np.testing.assert_allclose(R @ [out.integral_dot[0][0], out.integral_dot[1][0]], d, rtol=1e-14)
+    np.testing.assert_allclose([out.v[0], out.omega[0]], [ex[0], ey[0]], rtol=1e-14)  # kp = 1, v_j = 1, no I, D
