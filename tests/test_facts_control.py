@@ -165,6 +165,6 @@ def test_body_errors_at_any_heading_rotate_back_to_the_world_error(th):
     zero = _col(0.0, 0.0)
     gains = {k: np.array([1.0 if k.startswith("kp") else 0.0]) for k in control.PID_GAINS}
     out = control.pid_law(B, pose, [ref, zero, zero], np.array([1.0]), zero, [ex, ey], gains, np.array([100.0]),
-                          np.array([1.0]), np.array([0.0]))
+                          np.array([1.0]), np.array([0.1]))
     np.testing.assert_allclose(R @ [out.integral_dot[0][0], out.integral_dot[1][0]], d, rtol=1e-14)
     np.testing.assert_allclose([out.v[0], out.omega[0]], [ex[0], ey[0]], rtol=1e-14)  # kp = 1, v_j = 1, no I, D
