@@ -114,6 +114,9 @@ def test_fill_rest_continues_from_the_nearest_moving_instant():
     np.testing.assert_array_equal(rf._fill_rest(v, np.array([0, 0, 0, 1, 0], bool)), [4, 4, 4, 4, 4])
     np.testing.assert_array_equal(rf._fill_rest(v, np.ones(5, bool)), v)
     np.testing.assert_array_equal(rf._fill_rest(v, np.zeros(5, bool)), np.zeros(5))
+    # a gap after two moving instants: the nearer one before it, not the one before that
+    np.testing.assert_array_equal(rf._fill_rest(np.arange(1.0, 7.0), np.array([1, 1, 0, 0, 0, 1], bool)),
+                                  [1, 2, 2, 6, 6, 6])
 
 
 def test_nominal_inputs_on_a_circle():
@@ -176,9 +179,10 @@ def test_nominal_inputs_at_rest_instants():
     assert got[1, 1] == pytest.approx((0.2 * 0.6 - 0.03 * 2) / (0.2**2 + 0.03**2), rel=1e-12)
 
 
-def test_open_loop_follower_on_a_straight_plan_keeps_the_leader_speed_at_its_offset():
+@pytest.mark.parametrize("mass", [11.0, 22.0])
+def test_open_loop_follower_on_a_straight_plan_keeps_the_leader_speed_at_its_offset(mass):
     sc = scenarios.load("thesis")
-    sc = dataclasses.replace(sc, controllers=("open_loop",))
+    sc = dataclasses.replace(sc, controllers=("open_loop",), params=dataclasses.replace(sc.params, m=mass))
     team = build_team(sc)
     traj = rf.plan_for(sc)
     t = np.array([0.0, 3.0, 7.5, 15.0])
@@ -215,13 +219,13 @@ def test_follower_reference_builds_on_own_motion_or_on_the_relayed_reference():
     for k in range(8):
         bc[BC.flat.start + k] = np.array([own[k], own[k]])
         bc[BC.ref_flat.start + k] = np.array([relayed[k], relayed[k]])
-    bc[BC.heading.start] = np.array([0.0, 0.0])
+    bc[BC.heading.start] = np.array([0.3, 0.3])
     bc[BC.ref_heading.start] = np.array([math.pi / 2, math.pi / 2])
     ref, frame = rf.follower_reference(B, bc, np.array([1.0, 1.0]), np.array([0.0, 0.0]), np.array([0.0, 1.0]))
-    # pose: 1 m behind (1, 2) along heading 0; reference: 1 m behind (3, 4) along pi/2
-    np.testing.assert_allclose([ref[0][0][0], ref[0][1][0]], [0.0, 2.0], atol=1e-15)
+    # pose: 1 m behind (1, 2) along heading 0.3; reference: 1 m behind (3, 4) along pi/2
+    np.testing.assert_allclose([ref[0][0][0], ref[0][1][0]], [1 - math.cos(0.3), 2 - math.sin(0.3)], atol=1e-15)
     np.testing.assert_allclose([ref[0][0][1], ref[0][1][1]], [3.0, 3.0], atol=1e-15)
     np.testing.assert_allclose([ref[1][0][0], ref[1][1][0]], [0.5, 0.0], atol=1e-15)
     np.testing.assert_allclose([ref[1][0][1], ref[1][1][1]], [0.0, 0.5], atol=1e-15)
     assert len(ref) == 4 and [f[1] for f in frame] == pytest.approx([math.pi / 2, 0, 0, 0])
-    assert [f[0] for f in frame] == pytest.approx([0, 0, 0, 0])
+    assert [f[0] for f in frame] == pytest.approx([0.3, 0, 0, 0])
