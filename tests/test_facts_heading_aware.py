@@ -14,6 +14,7 @@ import math
 import numpy as np
 import pytest
 
+from flatsim import RobotParams
 from flatsim import planning as pl
 from flatsim.planning import heading_aware as ha
 from flatsim.planning.limits import check_limits
@@ -193,3 +194,51 @@ def test_chain_errors():
         pl.chain([a, far])
     near = pl.rest_to_rest((1 + 1e-10, 0, 0), (2, 0, 0), 1.0)  # within 1e-9: joined
     assert pl.chain([a, near]).duration == 2.0
+
+
+def test_min_tangent_at_the_start_and_arc_length_of_an_accelerating_path():
+    path = np.array([[0.0, 0.0], [1.0, 0.0], [0.5, 0.0], [0.0, 0.0]])  # p' = (1 + s, 0): slowest at s = 0
+    assert ha._min_tangent(path) == pytest.approx(1.0, abs=1e-12)
+    assert ha._arc_length(path) == pytest.approx(1.5, rel=1e-14)  # integral of 1 + s over [0, 1]
+
+
+@pytest.mark.parametrize(("args", "message"), [
+    (((0, 0), (1, 0, 0)), "start: expected a finite pose (x, y, theta), got (0, 0)"),
+    (((0, 0, 0), (1, 0)), "goal: expected a finite pose (x, y, theta), got (1, 0)"),
+])
+def test_bad_poses_name_start_or_goal(args, message):
+    with pytest.raises(ValueError) as err:
+        pl.rest_to_rest(*args, 1.0)
+    assert str(err.value) == message
+
+
+def test_no_move_thresholds_use_positions_only_and_a_floor_of_one_metre():
+    assert np.all(pl.rest_to_rest((0, 0, 0), (5e-13, 0, 0), 1.0).coeffs[..., 1:] == 0)  # below 1e-12 x 1 m
+    big_heading = pl.rest_to_rest((0, 0, 5e6), (1e-7, 0, 5e6), 1.0)  # a large heading does not scale the test
+    assert not np.all(big_heading.coeffs[..., 1:] == 0)
+    with pytest.raises(ValueError, match="^goal: pure rotation"):
+        pl.rest_to_rest((0, 0, 1.0), (0, 0, -1.0), 1.0)  # headings differ by 2 rad
+    assert pl.rest_to_rest((1, 1, 0.5), (1, 1, 0.5), 2.0).degree == 5
+    assert pl.rest_to_rest((0, 0, 0), (1, 0, 0), 1.0, direction="forward").gear.tolist() == [1.0]
+
+
+def test_minimum_duration_uses_the_robot_parameters():
+    light = pl.rest_to_rest((0, 0, 0), (1, 0.5, 0.5), None, limits={"torque": 0.01})
+    heavy = pl.rest_to_rest((0, 0, 0), (1, 0.5, 0.5), None, RobotParams(m=22.0, I=0.8272), limits={"torque": 0.01})
+    # torques scale with m and I (both doubled, d^2 m I-ratio kept): the duration with sqrt(2)
+    assert heavy.duration == pytest.approx(math.sqrt(2) * light.duration, rel=1e-8)
+
+
+def test_chain_tolerance_is_relative_and_keeps_exact_rests():
+    a = pl.rest_to_rest((0, 0, 0), (1, 0, 0), 1.0)
+    line = pl.hermite([[1.0, 0.0]], [[2.0, 0.0]], 1.0)  # moves with constant velocity: not standing still
+    assert pl.chain([a, line]).duration == 2.0
+    far = pl.rest_to_rest((1000, 0, 0), (1001, 0, 0), 1.0)
+    near_far = pl.rest_to_rest((1001 + 1e-8, 0, 0), (1002, 0, 0), 1.0)  # 1e-8 at 1 km: within 1e-9 relative
+    assert pl.chain([far, near_far]).duration == 2.0
+    gap = pl.rest_to_rest((1 + 1.5e-9, 0, 0), (2, 0, 0), 1.0)  # 1.5e-9 at 1 m: beyond the 1e-9 floor
+    with pytest.raises(ValueError, match=r"^segments\[1\]: starts at"):
+        pl.chain([a, gap])
+    b = pl.rest_to_rest((1, 0, 0), (2, 1, 0.5), 1.0)
+    c = pl.chain([a, b])
+    np.testing.assert_array_equal(c.right_coeffs[0][:, 1:3], 0.0)  # the rest at the joint is exact
