@@ -306,7 +306,8 @@ def _md_throughput(t: dict[str, Any]) -> list[str]:
             f"{k} robots: {g['time_ratio']:.2f}x the time for {g['robots_ratio']:.1f}x the robots"
             for k, g in growth.items()) + "."]
     out += ["", "Whole `simulate.run` (kernel backend, metrics included) in a child process, with its peak resident "
-            "memory (`ru_maxrss`).", "", "| robots | simulated s | record step | threads | wall | CPU | "
+            "memory (`VmHWM` of the child; `ru_maxrss` would carry the parent's peak across fork and exec).",
+            "", "| robots | simulated s | record step | threads | wall | CPU | "
             "robot-steps/s | peak memory |", "|---|---|---|---|---|---|---|---|"]
     for c in t.get("full_runs", []):
         if "error" in c:

@@ -5,7 +5,7 @@ built with the system compiler), the fused kernel's operation count (CasADi's in
 of the per-robot step), hence the bound ``threads / (flops / flop_rate + pairs * pair_time)``;
 then the integration alone per backend (:data:`ROWS`: the fused kernel on every core and on
 one, the ``mapaccum`` C path it replaced, flatsim's NumPy backend), wall and CPU time, and whole
-runs of the kernel in a child process with its peak memory (``ru_maxrss``) and thread count, at
+runs of the kernel in a child process with its peak memory (``VmHWM``) and thread count, at
 the sizes of :class:`bench.config.Config` (``python -m bench --sizes/--rows`` select some); the
 cost growth from N to 10 N and the goals of issue 14 (:data:`GOAL_FULL_RUN_1000`,
 :data:`GOAL_FRACTION_OF_BOUND`) with the measured fractions.
@@ -161,7 +161,10 @@ def full_run_case(n_followers: int, duration: float, record_dt: float, timeout: 
             f"sc = formation_scenario({n_followers}, {duration!r}, record_dt={record_dt!r}); "
             "simulate.run(formation_scenario(2, 0.01)); "
             "t0, c0 = time.perf_counter(), time.process_time(); simulate.run(sc); "
-            "import resource; rss = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss; "
+            # VmHWM: this process's own peak; ru_maxrss survives exec and reports the parent's at fork
+            "import resource; st = open('/proc/self/status').read() if sys.platform == 'linux' else ''; "
+            "hwm = [int(l.split()[1]) for l in st.splitlines() if l.startswith('VmHWM:')]; "
+            "rss = hwm[0] if hwm else resource.getrusage(resource.RUSAGE_SELF).ru_maxrss; "
             "print(json.dumps({'wall_s': time.perf_counter() - t0, 'cpu_s': time.process_time() - c0, "
             "'peak_rss_gib': rss / 2**20, 'threads': threads()}))")
     proc = subprocess.Popen([sys.executable, "-c", code], cwd=Path(__file__).resolve().parents[1],
@@ -179,7 +182,7 @@ def full_run_case(n_followers: int, duration: float, record_dt: float, timeout: 
         return entry
     t = json.loads(out.strip().splitlines()[-1])
     steps = (n_followers + 1) * int(round(duration / 0.001))
-    entry.update(t, robot_steps_per_s=steps / t["wall_s"])  # peak_rss_gib: the child's own ru_maxrss
+    entry.update(t, robot_steps_per_s=steps / t["wall_s"])  # peak_rss_gib: the child's own VmHWM
     return entry
 
 

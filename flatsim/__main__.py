@@ -10,6 +10,7 @@ scenarios  list the shipped scenarios
 check      compare the generated NumPy and CasADi maps on random inputs
 sweep      run a sweep (grid or seeded random) of a scenario: table, plots, summary
 cache      the compiled C backend's cache: ``info`` or ``clear``
+export-c   self-contained C of a model's maps and one robot's tracking controller
 
 Exit status: 0 done, 1 a failed check or an internal error, 2 bad input (one line on stderr
 naming the field or flag; nothing written), 3 a run that diverged or ran out of resources
