@@ -14,7 +14,7 @@ PYTEST_N := $(if $(filter 0,$(PYTEST_WORKERS)),,-n $(PYTEST_WORKERS))
 
 help:
 	@echo "make simulate    set up .venv; thesis-corrected into results/thesis-corrected/, thesis into results/thesis/,"
-	@echo "                 both side by side in results/REPORT.md, the mixed team into results/mixed/,"
+	@echo "                 the mixed team into results/mixed/, all three side by side in results/REPORT.md,"
 	@echo "                 then the review (docs/ERRATA.md)"
 	@echo "make test        set up .venv with the test tools; ruff, mypy and every test (pytest $(PYTEST_N))"
 	@echo "make test-fast   the same without the tests marked slow"
@@ -41,8 +41,8 @@ $(DEV): pyproject.toml setup.py | $(PY)
 simulate: $(RUNTIME)
 	$(FLATSIM) simulate --scenario thesis-corrected --out results/thesis-corrected --no-animation
 	$(FLATSIM) simulate --scenario thesis --out results/thesis --compare results/thesis-corrected
-	$(FLATSIM) compare results/thesis results/thesis-corrected --out results/REPORT.md
 	$(FLATSIM) simulate --scenario mixed --out results/mixed --no-animation  # issue 16: a mixed team (car, trailer)
+	$(FLATSIM) compare results/thesis results/thesis-corrected results/mixed --out results/REPORT.md
 	$(PY) -m review
 
 derive: $(DEV)

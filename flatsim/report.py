@@ -255,9 +255,10 @@ def side_by_side(entries: Sequence[tuple[str, dict]], title: str = "# Results: {
 
     ``title`` is the heading line, ``{names}`` replaced by the scenario names.
 
-    Rows: the leader's plan at both ends (Table 4), the leader's final heading, the leader's
-    and follower 1's errors under the flatness and PID controllers (Table 6's quantities) and
-    the torque-plant runs of the scenarios that have ``[torque_level]``.
+    Rows: the leader's plan at both ends (Table 4), the leader's final heading, each robot's
+    model when a column is a mixed team, the leader's and every follower's errors under the
+    flatness and PID controllers (Table 6's quantities for follower 1) and the torque-plant runs
+    of the scenarios that have ``[torque_level]``.
     """
     names = [m.get("scenario", d) for d, m in entries]
     lines = [title.format(names=" and ".join(f"`{n}`" for n in names)), "",
@@ -276,13 +277,24 @@ def side_by_side(entries: Sequence[tuple[str, dict]], title: str = "# Results: {
             ", ".join(_cell(e, "plan", end, k) for k in ("v", "v_dot", "omega")) for e in ex]))
     lines.append(_row("leader final heading error, kinematic plant (rad)",
                       [_cell(e, "leader_final_heading_error") for e in ex]))
+    followers: list[str] = []  # every follower of any column, in first-seen order
+    for _, m in entries:
+        for robots in m.get("controllers", {}).values():
+            followers += [r for r in robots if r != "leader" and r not in followers]
+    if any(m.get("mixed") for _, m in entries):  # a mixed team names each robot's model
+        for robot in followers:
+            lines.append(_row(f"{robot} model", [str(m.get("mixed", {}).get("models", {}).get(
+                robot, "diffdrive" if robot in m.get("controllers", {}).get("flatness", {}) else "-"))
+                for _, m in entries]))
     for variant in ("flatness", "pid"):
         lines.append(_row(f"leader max position error, {variant} (m)",
                           [_cell(m, "controllers", variant, "leader", "position_error", "max") for _, m in entries]))
-        for key in ("distance_error", "bearing_error"):
-            lines.append(_row(f"follower1 {key.replace('_', ' ')} min / max, {variant}", [
-                _cell(m, "controllers", variant, "follower1", key, "min") + " / "
-                + _cell(m, "controllers", variant, "follower1", key, "max") for _, m in entries]))
+        shown = [r for r in followers if any(r in m.get("controllers", {}).get(variant, {}) for _, m in entries)]
+        for robot in shown or ["follower1"]:
+            for key in ("distance_error", "bearing_error"):
+                lines.append(_row(f"{robot} {key.replace('_', ' ')} min / max, {variant}", [
+                    _cell(m, "controllers", variant, robot, key, "min") + " / "
+                    + _cell(m, "controllers", variant, robot, key, "max") for _, m in entries]))
     run_names: list[str] = []
     for e in ex:
         for name in e.get("torque_level", {}).get("runs", {}):

@@ -150,3 +150,20 @@ def test_no_scenario_specific_module_in_the_core():
     from importlib.util import find_spec
 
     assert find_spec("flatsim.corrected") is None
+
+
+def test_side_by_side_has_every_follower_and_the_models_of_a_mixed_team():
+    err = {"distance_error": {"min": -0.5, "max": 0.25}, "bearing_error": {"min": -1.0, "max": 2.0}}
+    thesis = {"scenario": "thesis", "controllers": {"flatness": {"leader": {}, "follower1": err, "follower2": err},
+                                                    "pid": {"leader": {}, "follower1": err}}}
+    mixed = {"scenario": "mixed", "mixed": {"models": {"car1": "car", "trailer1": "trailer"}},
+             "controllers": {"flatness": {"leader": {}, "car1": err, "trailer1": err}}}
+    lines = report.side_by_side([("t", thesis), ("m", mixed)]).splitlines()
+    assert "| car1 model | - | car |" in lines and "| trailer1 model | - | trailer |" in lines
+    assert "| follower2 model | diffdrive | - |" in lines
+    assert "| trailer1 distance error min / max, flatness | - / - | -0.5 / 0.25 |" in lines
+    assert "| follower2 bearing error min / max, flatness | -1 / 2 | - / - |" in lines
+    assert "| follower1 distance error min / max, pid | -0.5 / 0.25 | - / - |" in lines
+    assert not any(line.startswith("| car1 distance error min / max, pid") for line in lines)  # no pid car
+    plain = report.side_by_side([("t", thesis)])
+    assert " model |" not in plain  # no model rows without a mixed team
