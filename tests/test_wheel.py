@@ -119,6 +119,14 @@ def test_cli_and_planning_from_outside(venv: Path, tmp_path: Path) -> None:
         "assert np.allclose(state[:, :2], [[0, 0], [1.5, 0.5]], atol=1e-12), state\n"
         "assert np.allclose(state[:, 2:], 0, atol=1e-12), state  # headings met, at rest\n"
         "assert np.allclose(torque, 0, atol=1e-12), torque\n"
+        "from flatsim import models\n"  # the generated car maps ship in the wheel
+        "car = models.get('car')\n"
+        "jet = np.array([[0.0, 0.0], [0.5, 0.0], [0.0, 0.2], [0.0, 0.0]])  # rows F..F(3): curvature 0.8\n"
+        "x = car.flat_to_state(jet)\n"
+        "assert np.allclose(x[2:4], [0.0, 0.5]) and np.isclose(np.tan(x[4]), 0.25 * 0.2 / 0.5**2), x\n"
+        "assert np.allclose(car.state_to_flat(x), [0.0, 0.0])\n"
         "print('ok')\n"
     )
     assert _run([str(python), "-c", snippet], cwd=tmp_path, env=env).strip().endswith("ok")
+    _run([str(exe), "export-c", "--model", "trailer", "--out", str(tmp_path / "c")], cwd=tmp_path, env=env)
+    assert (tmp_path / "c" / "README.md").is_file() and list((tmp_path / "c").glob("*.h"))
