@@ -49,6 +49,7 @@ SHARDS: dict[str, list[str]] = {
     "flatsim/sim/plant.py": ["tests/test_facts_plant_references.py"],
     "flatsim/sim/references.py": ["tests/test_facts_plant_references.py"],
     "flatsim/sim/team.py": ["tests/test_facts_team.py"],
+    "flatsim/sim/closed_loop.py": ["tests/test_facts_closed_loop.py"],
 }
 
 _STATUS = re.compile(r"^\s*(\S+):\s+(killed|survived|timeout|suspicious|no tests|skipped|segfault|not checked)\s*$")
