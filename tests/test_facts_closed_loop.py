@@ -34,6 +34,7 @@ from flatsim.sim.closed_loop import (
 )
 from flatsim.sim.layout import AUX, BC, EXO, KIND_FLATNESS, KIND_OPEN_LOOP, KIND_PID, NOMINAL, STATE, P, S
 from flatsim.sim.plant import Plant
+from flatsim.sim.team import build_team
 
 B = NumpyBackend()
 PARAMS = (2.0, 0.05, 0.3, 0.0, 0.05)  # m, I, b, d, r: only the torque plant reads them
@@ -370,3 +371,148 @@ def test_check_divergence_over_time_and_its_cause():
     t3 = dataclasses.replace(team, kind=np.full(team.n, KIND_OPEN_LOOP))
     msg = _bad(dataclasses.replace(loop, team=t3, h=100.0), Xt[2], 7.0)
     assert msg.endswith("not the step (dt = 100 s <= inf s)")  # no pole: any step is stable
+
+
+def test_the_broadcast_carries_the_reference_jerk_and_snap():
+    # straight run along +x at 1 m/s with jerk (0.5, 0) and snap (0, 2): u_bar' = x''' = 0.5;
+    # omega = (x'y'' - y'x'') / |F'|^2 has omega' = 0 and omega'' = x' y'''' = 2 here
+    ref = rows((0.0, 0.0), (1.0, 0.0), (0.0, 0.0), (0.5, 0.0), (0.0, 2.0))
+    _, _, bc = rates_of(state(v_c=1.0), ref, params(KIND_FLATNESS, flat=(4.0, 4.0, 9.0, 6.0)),
+                        laws=frozenset({"flatness"}))
+    np.testing.assert_allclose(bc[BC.flat][6:], [0.5, 0.0], atol=1e-12)  # (u_bar' - v omega^2) h
+    np.testing.assert_allclose(bc[BC.heading], [0.0, 0.0, 0.0, 2.0], atol=1e-12)
+
+
+def test_negative_torques_are_clipped_from_below():
+    ref = rows((-1.0, 0.0), (0.0, 0.0), (0.0, 0.0), (0.0, 0.0), (0.0, 0.0))  # the reference behind it
+    par = params(KIND_PID, pid=(1.0, 0.0, 0.0, 1.0, 0.0, 0.0))
+    _, free, _ = rates_of(state(), ref, par, plant=TORQUE)
+    assert free[4] == pytest.approx(free[5]) and free[4] < 0.0
+    limit = -free[4] / 2
+    _, clipped, _ = rates_of(state(), ref, par, plant=dataclasses.replace(TORQUE, torque_limit=limit))
+    np.testing.assert_allclose(clipped[4:], [-limit, -limit], rtol=1e-15)
+
+
+def test_friction_does_nothing_at_rest():
+    # wheel speeds zero: viscous -c w and Coulomb tanh(w / w0) torques both vanish
+    rough = dataclasses.replace(TORQUE, viscous=0.5, coulomb=0.1, wheel_speed_limit=3.0)
+    r, _, _ = rates_of(state(x=0.5, y=-1.0), rows((0.5, -1.0), *[(0.0, 0.0)] * 4),
+                       params(KIND_PID, pid=(1.0,) * 6), plant=rough)
+    np.testing.assert_allclose(r, np.zeros(len(STATE)), atol=1e-12)
+
+
+def test_closed_loop_of_keeps_a_given_team():
+    sc = small()
+    team = build_team(sc)
+    other = dataclasses.replace(team, kind=np.full(team.n, KIND_OPEN_LOOP))
+    assert ClosedLoop.of(sc, other).team is other
+    assert ClosedLoop.of(sc).team.kind.tolist() == team.kind.tolist()
+
+
+def _column_state(team, y_of=None):
+    X = np.zeros((team.n, len(STATE)))
+    X[:, S.v_c] = 1.0
+    for i, r in enumerate(team.robot):
+        X[i, 0] = 2.0 - 0.5 * (0 if r == "leader" else int(r.removeprefix("follower")))
+        X[i, 1] = 3.0 if y_of is None else y_of.get(r, 3.0)
+    return X
+
+
+PLAN = np.array([[2.0, 3.0], [1.0, 0.0], [0.0, 0.0], [0.0, 0.0]])
+
+
+def test_measurement_noise_per_robot_and_shared():
+    loop = ClosedLoop.of(small())
+    team = loop.team
+    loop = dataclasses.replace(loop, plant=dataclasses.replace(loop.plant, noisy=True))
+    rate = numpy_rate(loop)
+    X = _column_state(team)
+    nominal = np.zeros((1, len(NOMINAL)))
+    lead = [i for i, r in enumerate(team.robot) if r == "leader"]
+    i_f, i_p = team.index("flatness", "follower1"), team.index("pid", "follower1")
+    # the leaders alone measure themselves 0.25 m ahead: the followers' references move with them
+    exo = np.zeros((team.n, len(EXO)))
+    exo[lead, 2] = 0.25
+    Xd, aux = rate(X, PLAN, nominal, exo)
+    np.testing.assert_allclose(aux[[i_f, i_p], AUX.index("rx")], 1.75, atol=1e-12)
+    # PID follower 0.25 m behind its reference: v = |F_ref'| + kp e + kd N (e - 0) (eq 68)
+    kp, _, kd = team.pid_gains[i_p, :3]
+    assert Xd[i_p, 0] == pytest.approx(1.0 + 0.25 * (kp + kd * loop.pid_filter), rel=1e-12)
+    # every robot measures itself 0.25 m ahead (one shared row): the followers are on their references
+    Xd, aux = rate(X, PLAN, nominal, np.array([[0.0, 0.0, 0.25, 0.0, 0.0, 0.0]]))
+    assert Xd[i_p, 0] == pytest.approx(1.0, rel=1e-12)
+    # the flatness leader, 0.25 m ahead of its plan, decelerates by rho0_x 0.25 (eqs 55-56); the
+    # flatness follower, on its reference, follows that acceleration (the reference's F'')
+    i_l = team.index("flatness", "leader")
+    assert Xd[i_l, S.v_c] == pytest.approx(-0.25 * team.flat_gains[i_l, 0], rel=1e-12)
+    assert Xd[i_f, S.v_c] == pytest.approx(-0.25 * team.flat_gains[i_l, 0], rel=1e-12)
+    np.testing.assert_allclose(aux[[i_f, i_p], AUX.index("rx")], 1.75, atol=1e-12)
+    np.testing.assert_allclose(aux[lead, AUX.index("rx")], 2.0, atol=1e-12)
+
+
+def test_follow_reference_down_a_chain_rests_on_the_relayed_reference():
+    sc = scenarios.formation(2, "column", spacing=0.5, topology="chain", controller=["flatness"], follow="reference")
+    loop = ClosedLoop.of(sc)
+    team = loop.team
+    X = _column_state(team, {"follower1": 4.0})  # follower1 1 m off to the left of its reference
+    _, aux = numpy_rate(loop)(X, PLAN, np.zeros((1, len(NOMINAL))), np.zeros((1, len(EXO))))
+    f1, f2 = team.index("flatness", "follower1"), team.index("flatness", "follower2")
+    # follower2's reference: the leader's (2, 3) less two offsets of 0.5 m along +x, not follower1's pose
+    np.testing.assert_allclose(aux[[f1, f2]][:, 2:4], [[1.5, 3.0], [1.0, 3.0]], atol=1e-12)
+
+
+def test_open_loop_robots_run_their_nominal_rows():
+    loop = ClosedLoop.of(small())
+    team = dataclasses.replace(loop.team, kind=np.full(loop.team.n, KIND_OPEN_LOOP))
+    loop = dataclasses.replace(loop, team=team)
+    nominal = np.zeros((team.n, len(NOMINAL)))
+    nominal[:, 0] = 2.0  # v
+    nominal[:, 1] = 0.5  # omega
+    nominal[:, 4] = np.arange(team.n)  # x_ref: the robot's row
+    nominal[:, 5] = -1.0
+    Xd, aux = numpy_rate(loop)(_column_state(team), PLAN, nominal, np.zeros((1, len(EXO))))
+    np.testing.assert_allclose(Xd[:, :3], np.tile([2.0, 0.0, 0.5], (team.n, 1)), atol=1e-12)
+    np.testing.assert_allclose(aux[:, 2], np.arange(team.n), atol=0)
+    np.testing.assert_allclose(aux[:, 3], -1.0, atol=0)
+
+
+def test_a_pid_pole_from_its_characteristic_polynomial():
+    # e' = -(kp e + ki I + kd N (e - z)), I' = e, z' = N (e - z): by hand,
+    # det(sI - A) = s^3 + (N + kp + kd N) s^2 + (kp N + ki) s + ki N
+    loop = ClosedLoop.of(small())
+    team = loop.team
+    i_p = team.index("pid", "follower1")
+    kinds = np.full(team.n, KIND_OPEN_LOOP)
+    kinds[i_p] = KIND_PID
+    kp, ki, kd, n_f = 2.0, 3.0, 0.5, 4.0
+    pid = np.zeros((team.n, 6))
+    pid[i_p, :3] = kp, ki, kd  # the y channel all zero: poles 0, 0, -N
+    t = dataclasses.replace(team, kind=kinds, pid_gains=pid)
+    char = [1.0, n_f + kp + kd * n_f, kp * n_f + ki, ki * n_f]  # s^3 + 8 s^2 + 11 s + 12
+    expected = max(abs(np.roots(char)))
+    assert expected > n_f
+    assert fastest_pole(dataclasses.replace(loop, team=t, pid_filter=n_f)) == pytest.approx(expected, rel=1e-12)
+    pid[i_p] = [0.0, 0.0, 0.0, kp, ki, kd]  # the same gains on the y channel
+    t = dataclasses.replace(team, kind=kinds, pid_gains=pid)
+    assert fastest_pole(dataclasses.replace(loop, team=t, pid_filter=n_f)) == pytest.approx(expected, rel=1e-12)
+
+
+def test_check_divergence_bounds_positions_only_and_slow_poles():
+    loop = ClosedLoop.of(small())
+    team = loop.team
+    X = np.zeros((team.n, len(STATE)))
+    X[0, 2] = 2 * RUNAWAY  # a heading of 2e6 rad is no runaway
+    check_divergence(loop, X, 0.0)
+    # one flatness robot with s^2 + s + 0.25 = (s + 0.5)^2: pole 0.5 1/s, stable steps up to 5.57 s
+    flat = np.zeros((team.n, 4))
+    flat[0] = [0.25, 1.0, 0.25, 1.0]
+    kinds = np.full(team.n, KIND_OPEN_LOOP)
+    kinds[0] = KIND_FLATNESS
+    slow = dataclasses.replace(loop, team=dataclasses.replace(team, kind=kinds, flat_gains=flat), h=10.0)
+    assert fastest_pole(slow) == pytest.approx(0.5)
+    X[0, 0] = np.nan
+    assert "the step dt = 10 s exceeds RK4's stable limit 5.57 s" in _bad(slow, X)
+    # three states and two times: a late state is reported at the last time given
+    Xt = np.zeros((3, team.n, len(STATE)))
+    Xt[2, 0, 0] = np.nan
+    assert "at t = 1 s" in _bad(loop, Xt, np.array([0.0, 1.0]))
