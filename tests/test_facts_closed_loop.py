@@ -516,3 +516,29 @@ def test_check_divergence_bounds_positions_only_and_slow_poles():
     Xt = np.zeros((3, team.n, len(STATE)))
     Xt[2, 0, 0] = np.nan
     assert "at t = 1 s" in _bad(loop, Xt, np.array([0.0, 1.0]))
+
+
+def test_the_plan_snap_reaches_the_second_follower_of_a_chain():
+    # leader heading +y at 1 m/s, snap (-s, 0): theta_j''' = x' y'''' - y' x'''' = s (the first
+    # derivatives of the heading vanish). Follower1 0.5 m behind: its reference jerk gains
+    # -l theta_j''' n, so on its reference its omega' = -l s; follower2's reference acceleration
+    # gains -l theta_1'' n = l^2 s n, so on its reference it turns at omega = l^2 s = 0.25 s.
+    s = 4.0
+    sc = scenarios.formation(2, "column", spacing=0.5, topology="chain", controller=["flatness"])
+    loop = dataclasses.replace(ClosedLoop.of(sc), epsilon=EPS)  # eq 38's 1/v unregularised at 1 m/s
+    team = loop.team
+    X = np.zeros((team.n, len(STATE)))
+    X[:, S.v_c] = 1.0
+    X[:, 2] = math.pi / 2
+    for i, r in enumerate(team.robot):
+        X[i, 1] = -0.5 * (0 if r == "leader" else int(r.removeprefix("follower")))
+    plan = np.array([[0.0, 0.0], [0.0, 1.0], [0.0, 0.0], [0.0, 0.0]])
+    nominal = np.zeros((1, len(NOMINAL)))
+    nominal[0, 6:8] = [-s, 0.0]
+    Xd, _ = numpy_rate(loop)(X, plan, nominal, np.zeros((1, len(EXO))))
+    f1, f2 = team.index("flatness", "follower1"), team.index("flatness", "follower2")
+    assert Xd[f1, 2] == pytest.approx(0.0, abs=1e-12)
+    assert Xd[f2, 2] == pytest.approx(0.25 * s, rel=1e-12)
+    nominal[0, 6:8] = [0.0, s]  # a snap along the path does not turn anyone
+    Xd, _ = numpy_rate(loop)(X, plan, nominal, np.zeros((1, len(EXO))))
+    assert Xd[f2, 2] == pytest.approx(0.0, abs=1e-12)
