@@ -107,3 +107,17 @@ def test_a_team_of_one_has_no_closest_pair() -> None:
 
 def test_settling_band_default_has_no_floor() -> None:
     assert metrics.settling_band(np.array([3.0, 0.0])) == pytest.approx(0.06, rel=1e-15)
+
+
+def test_team_summary_of_one_controller_by_hand() -> None:
+    """``team_summary`` alone: follower errors [0, 2, 1, 2] and [0] * 4 (max 2, rms sqrt(9 / 8));
+    follower1 is 1 m from the leader at t = 0 (the closest pair); radius 1.2 m is crossed at t = 0."""
+    team = metrics.team_summary(_result(1.2), "flatness")
+    assert team["safety_radius"] == 1.2
+    assert team["formation_error_max"] == 2.0
+    assert team["formation_error_rms"] == pytest.approx(math.sqrt(9 / 8), rel=1e-15)
+    assert team["min_distance"] == pytest.approx(1.0, rel=1e-15) and team["min_distance_time"] == 0.0
+    assert team["min_distance_pair"] == ["leader", "follower1"]
+    assert team["first_below_safety_radius"] == 0.0
+    alone = metrics.team_summary(_result(0.5, followers=False), "flatness")
+    assert alone["min_distance"] is None and "formation_error_max" not in alone
