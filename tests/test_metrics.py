@@ -121,3 +121,25 @@ def test_team_summary_of_one_controller_by_hand() -> None:
     assert team["first_below_safety_radius"] == 0.0
     alone = metrics.team_summary(_result(0.5, followers=False), "flatness")
     assert alone["min_distance"] is None and "formation_error_max" not in alone
+
+
+def test_row_summaries_by_hand() -> None:
+    """Default floor 0: row 0's band is 2 % of 3 = 0.06, last outside at t = 1, settled at t = 2;
+    a row of zeros never leaves its zero band (0.0); a row outside at the end never settles."""
+    t = np.array([0.0, 1.0, 2.0, 3.0])
+    e = np.array([[3.0, 1.0, 0.05, 0.01], [0.0, 0.0, 0.0, 0.0], [1.0, 1.0, 1.0, 2.0]])
+    r0, r1, r2 = metrics.row_summaries(t, e)
+    assert (r0["min"], r0["max"], r0["final"], r0["initial"]) == (0.01, 3.0, 0.01, 3.0)
+    assert r0["rms"] == pytest.approx(math.sqrt((9 + 1 + 0.0025 + 0.0001) / 4), rel=1e-15)
+    assert r0["settling_band"] == pytest.approx(0.06, rel=1e-15) and r0["settling_time"] == 2.0
+    assert r1["settling_time"] == 0.0 and r1["settling_band"] == 0.0 and r1["rms"] == 0.0
+    assert r2["settling_time"] is None and r2["settling_band"] == pytest.approx(0.02, rel=1e-15)
+    # a floor of 1: row 0 is outside only at t = 0 (1 is not > 1), settled at t = 1
+    assert metrics.row_summaries(t, e, floor=1.0)[0]["settling_time"] == 1.0
+    assert set(metrics.row_summaries(t, e, settle=False)[0]) == {"min", "max", "rms", "final"}
+
+
+def test_row_summaries_reduce_in_double_precision() -> None:
+    """float32 errors [1, 2, 3]: rms sqrt(14 / 3) to double precision, not float32's 2.1602468..."""
+    (r,) = metrics.row_summaries(np.array([0.0, 1.0, 2.0]), np.array([[1.0, 2.0, 3.0]], dtype=np.float32))
+    assert r["rms"] == pytest.approx(math.sqrt(14 / 3), rel=1e-15)
