@@ -542,3 +542,28 @@ def test_the_plan_snap_reaches_the_second_follower_of_a_chain():
     nominal[0, 6:8] = [0.0, s]  # a snap along the path does not turn anyone
     Xd, _ = numpy_rate(loop)(X, plan, nominal, np.zeros((1, len(EXO))))
     assert Xd[f2, 2] == pytest.approx(0.0, abs=1e-12)
+
+
+def test_the_casadi_graph_of_two_torque_robots_gives_the_numpy_rates():
+    # the same expressions on both backends (the CasADi graph is built from robot_rates)
+    import casadi as ca
+
+    from flatsim.backend import CasadiBackend
+
+    X = [np.array([0.1, -0.2]) for _ in STATE]
+    X[S.v] = np.array([1.0, 0.5])
+    ref = [[np.array([0.3, 0.1]), np.array([0.2, 0.0])] for _ in range(5)]
+    par = [np.concatenate([c, c]) for c in params(KIND_PID, pid=(1.0, 0.5, 0.1, 2.0, 0.2, 0.05))]
+
+    def two(v: float) -> np.ndarray:
+        return np.array([v, v])
+
+    def rates(backend):
+        r, aux, _ = robot_rates(backend, X, ref, None, two(0.0), [two(0.0) for _ in NOMINAL],
+                                [two(0.0) for _ in EXO], par, two(EPS), two(10.0), ALL,
+                                dataclasses.replace(TORQUE, actual=(2.5, 0.06, 0.3, 0.01, 0.05)))
+        return r, aux
+
+    (rc, ac), (rn, an) = rates(CasadiBackend()), rates(B)
+    for c, n in zip([*rc, *ac], [*rn, *an], strict=True):
+        np.testing.assert_allclose(np.array(ca.evalf(c)).ravel(), np.broadcast_to(n, (2,)), rtol=1e-12, atol=1e-15)
