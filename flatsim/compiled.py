@@ -66,18 +66,37 @@ _VM = "running in CasADi's virtual machine (same results, slower)"
 THREADS_ENV = "FLATSIM_THREADS"
 
 
+#: set in a child forked after this process ran OpenMP with more than one thread (see :func:`threads`)
+_FORKED_AFTER_OPENMP = False
+_PARALLEL_USED = False
+
+
+def _after_fork_in_child() -> None:
+    global _FORKED_AFTER_OPENMP
+    _FORKED_AFTER_OPENMP = _FORKED_AFTER_OPENMP or _PARALLEL_USED
+
+
+if hasattr(os, "register_at_fork"):
+    os.register_at_fork(after_in_child=_after_fork_in_child)
+
+
 def threads() -> int:
     """Threads the compiled kernels use (the fused RK4 kernel, the closest-approach search):
-    ``$FLATSIM_THREADS`` or ``os.cpu_count()``.
+    ``$FLATSIM_THREADS`` or ``os.cpu_count()``; 1 in a process forked after its parent ran
+    them on more threads (GNU OpenMP's thread pool does not survive ``fork``: a parallel region
+    in such a child waits forever for the parent's threads; one thread runs no team).
 
     Raises ``ValueError`` naming the variable if it is set to anything but a positive integer.
     """
+    global _PARALLEL_USED
     text = os.environ.get(THREADS_ENV, "").strip()
-    if not text:
-        return os.cpu_count() or 1
-    if not text.isdigit() or int(text) < 1:
+    if text and (not text.isdigit() or int(text) < 1):
         raise ValueError(f"{THREADS_ENV}: expected a positive integer, got {text!r}")
-    return int(text)
+    n = int(text) if text else os.cpu_count() or 1
+    if _FORKED_AFTER_OPENMP:
+        return 1
+    _PARALLEL_USED = _PARALLEL_USED or n > 1
+    return n
 
 
 class CompileError(RuntimeError):

@@ -161,3 +161,33 @@ def test_team_metrics_rows_equal_the_per_robot_summary() -> None:
     last = metrics.row_summaries(t, rows[-2:], floor=1e-3)
     assert last[0]["settling_time"] == 0.0  # zero: never outside the 1 mm floor
     assert last[1]["settling_time"] is None  # t - 1 ends at 1.0, outside 2 % of |-1|
+
+
+def test_a_child_forked_after_a_parallel_search_finishes_it(monkeypatch):
+    """GNU OpenMP's thread pool does not survive fork: a child forked after the parent ran the
+    search on 2 threads hung forever in its first parallel region (mutmut and fork-based pools
+    fork like this); the child now runs on one thread and gives the parent's answer."""
+    import os
+    import signal
+
+    from flatsim import compiled
+
+    monkeypatch.setenv(compiled.THREADS_ENV, "2")
+    rng = np.random.default_rng(7)
+    xy = rng.normal(size=(40, 60, 2))
+    t = np.arange(40.0)
+    expected = proximity.closest_approach(t, xy)[0]
+    read, write = os.pipe()
+    pid = os.fork()
+    if pid == 0:  # the child: bounded by an alarm, reports its distance through the pipe
+        signal.alarm(30)
+        try:
+            os.write(write, repr(proximity.closest_approach(t, xy)[0]).encode())
+        finally:
+            os._exit(0)
+    os.close(write)
+    _, status = os.waitpid(pid, 0)
+    got = os.read(read, 100).decode()
+    os.close(read)
+    assert os.WIFEXITED(status) and os.WEXITSTATUS(status) == 0, f"child ended with status {status}"
+    assert float(got) == expected
