@@ -11,17 +11,14 @@ header ``NAME.h`` holding
 
 with ``example.c`` (one call of the controller, printing the commands) and a generated
 ``README.md`` giving the calling convention. The code includes ``<math.h>`` only and links
-against libm only. ``DIR`` is replaced as a whole (a sibling temporary directory swapped in
-with :func:`flatsim.io.replace_directory`, under :func:`flatsim.io.output_lock`), so a reader
-sees the old export or the new one, never a mix.
+against libm only. ``DIR`` is replaced as a whole (:func:`flatsim.io.staged_directory` with
+the export's own file names), so a reader sees the old export or the new one, never a mix.
 """
 
 from __future__ import annotations
 
 import argparse
-import os
 import re
-import shutil
 from collections.abc import Callable, Sequence
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
@@ -348,18 +345,6 @@ def _write(m: str | Model, stage: Path) -> list[str]:
     return [f"{model}.c", f"{model}.h", "example.c", "README.md"]
 
 
-def _check_out(out: str | Path, flag: str) -> Path:
-    """``out`` resolved if an export may replace it: new, or a folder holding only export files."""
-    target = io.check_path(out, flag, directory=True)
-    if target.is_dir():
-        foreign = sorted(p.name for p in target.iterdir() if not (p.is_file() and EXPORT_FILES.fullmatch(p.name)))
-        if foreign:
-            shown = ", ".join(foreign[:3]) + (f" and {len(foreign) - 3} more" if len(foreign) > 3 else "")
-            raise ValueError(f"{flag}: {target} holds {shown}, not written by flatsim export-c; the folder is "
-                             "replaced as a whole, so choose a new or empty folder")
-    return target
-
-
 def export_c(model: str, out: str | Path) -> list[Path]:
     """Write the C export of the model named ``model`` into directory ``out``; see :func:`export_model`."""
     return export_model(_check_model(model), out)
@@ -384,19 +369,9 @@ def export_model(model: str | Model, out: str | Path) -> list[Path]:
     """
     if isinstance(model, str):
         _check_model(model)
-    target = _check_out(out, "--out")
-    with io.output_lock(target, "--out"):
-        io.clean_stale(target)
-        target.parent.mkdir(parents=True, exist_ok=True)
-        stage = target.parent / f".{target.name}.tmp-{os.getpid()}"  # io.clean_stale's pattern for leftovers
-        try:
-            os.mkdir(stage, 0o700)
-            names = _write(model, stage)
-            os.chmod(stage, 0o755)
-            io.replace_directory(stage, target)
-        finally:
-            shutil.rmtree(stage, ignore_errors=True)
-    return [target / n for n in names]
+    with io.staged_directory(out, "--out", allowed=EXPORT_FILES, writer="flatsim export-c") as stage:
+        names = _write(model, stage)
+    return [Path(out).expanduser().resolve() / n for n in names]
 
 
 def _cli(args: argparse.Namespace) -> int:

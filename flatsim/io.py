@@ -150,18 +150,20 @@ def check_path(path: str | Path, flag: str, *, directory: bool) -> Path:
     return out
 
 
-def check_output_dir(path: str | Path, flag: str = "--out") -> Path:
+def check_output_dir(path: str | Path, flag: str = "--out", *, allowed: re.Pattern[str] = RESULT_FILES,
+                     writer: str = "flatsim") -> Path:
     """The resolved ``path`` if a result directory may be (re)placed there, else ``ValueError`` naming ``flag``.
 
-    :func:`check_path`, and an existing directory may hold only result files
-    (:data:`RESULT_FILES`): the whole directory is replaced, so anything else would be lost.
+    :func:`check_path`, and an existing directory may hold only files whose names match
+    ``allowed`` (default :data:`RESULT_FILES`; ``writer`` names who writes them in the error):
+    the whole directory is replaced, so anything else would be lost.
     """
     out = check_path(path, flag, directory=True)
     if out.is_dir():
-        foreign = sorted(p.name for p in out.iterdir() if not (p.is_file() and RESULT_FILES.fullmatch(p.name)))
+        foreign = sorted(p.name for p in out.iterdir() if not (p.is_file() and allowed.fullmatch(p.name)))
         if foreign:
             shown = ", ".join(foreign[:3]) + (f" and {len(foreign) - 3} more" if len(foreign) > 3 else "")
-            raise ValueError(f"{flag}: {out} holds {shown}, not written by flatsim; the result folder is replaced "
+            raise ValueError(f"{flag}: {out} holds {shown}, not written by {writer}; the result folder is replaced "
                              "as a whole, so choose a new or empty folder")
     return out
 
@@ -251,13 +253,15 @@ def glob_escape(name: str) -> str:
 
 
 @contextlib.contextmanager
-def staged_directory(out: str | Path, flag: str = "--out") -> Iterator[Path]:
+def staged_directory(out: str | Path, flag: str = "--out", *, allowed: re.Pattern[str] = RESULT_FILES,
+                     writer: str = "flatsim") -> Iterator[Path]:
     """Yield an empty sibling temporary directory; on success it replaces ``out`` as a whole.
 
-    Checks ``out`` (:func:`check_output_dir`) and takes its lock (:func:`output_lock`). On an
-    exception (or SIGINT) the temporary directory is removed and ``out`` is untouched.
+    Checks ``out`` (:func:`check_output_dir` with ``allowed`` and ``writer``) and takes its lock
+    (:func:`output_lock`). On an exception (or SIGINT) the temporary directory is removed and
+    ``out`` is untouched.
     """
-    target = check_output_dir(out, flag)
+    target = check_output_dir(out, flag, allowed=allowed, writer=writer)
     with output_lock(target, flag):
         clean_stale(target)
         target.parent.mkdir(parents=True, exist_ok=True)
