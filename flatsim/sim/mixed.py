@@ -25,7 +25,7 @@ import numpy.typing as npt
 
 from flatsim import control, model
 from flatsim.backend import NumpyBackend
-from flatsim.integrate import rk4
+from flatsim.integrate import rk4, rk4_stages
 from flatsim.model import FloatArray
 from flatsim.planning.models import Model, resolve
 
@@ -230,20 +230,24 @@ def simulate_team(plan: FlatTrajectory, followers: Sequence[Follower], *,
                                           out.omega_ddot)
         jet = np.array([[float(a[0]), float(b[0])] for a, b in flat])
         hj = np.array([float(h[0]) for h in heading])
-        rate = np.array([xl[3] * np.cos(xl[2]), xl[3] * np.sin(xl[2]), float(out.omega[0]), float(out.u_bar[0])])
+        rate = model.kin_dynamics(xl, [float(out.u_bar[0]), float(out.omega[0])])  # eq 37, generated
         return rate, jet, hj
 
     def refs(jet: FloatArray, hj: FloatArray) -> list[FloatArray]:
         return [model.formation_reference(jet, hj, np.asarray(f.l_phi, dtype=float)) for f in followers]
 
-    def rate(t: float, X: FloatArray) -> FloatArray:
+    def rate(X: FloatArray, t: float) -> tuple[FloatArray, list[FloatArray], list[FloatArray]]:
+        """The team's rate, with what is recorded at ``t``: each follower's reference position and
+        every robot's applied inputs (the leader's ``[v, omega]``, each follower's model inputs)."""
         lrate, jet, hj = leader(t, X[:4])
-        out = [lrate]
+        out, ref_pos, applied = [lrate], [], [np.array([X[3], lrate[2]])]
         for i, (mod, R) in enumerate(zip(mods, refs(jet, hj), strict=True)):
             x = X[offsets[i]:offsets[i + 1]]
             u = tracking_inputs(mod, x, R, fgains[i], fparams[i], epsilon)
             out.append(tracking_rate(mod, x, u, fparams[i]))
-        return np.concatenate(out)
+            ref_pos.append(R[0])
+            applied.append(plant_inputs(mod, x, u, fparams[i]))
+        return np.concatenate(out), ref_pos, applied
 
     rows0 = _leader_rows(plan, 0.0)
     if leader_x0 is None:
@@ -259,22 +263,22 @@ def simulate_team(plan: FlatTrajectory, followers: Sequence[Follower], *,
             continue
         x0s.append(_start_on_reference(mod, R, p))
     times = np.arange(0.0, T + dt / 2, dt)
-    hist = rk4(rate, np.concatenate([xl0, *x0s]), times)
+    hist = np.empty((len(times), int(offsets[-1])))
+    hist[0] = np.concatenate([xl0, *x0s])
+    recorded = []  # RK4's first stage at each step: the rate at (t_k, x_k) and its records
+    for k in range(len(times) - 1):
+        h = float(times[k + 1] - times[k])
+        t_k = float(times[k])
+        hist[k + 1], (_, *rec) = rk4_stages(rate, hist[k], h, t_k, t_k + h / 2, t_k + h)
+        recorded.append(rec)
+    recorded.append(list(rate(hist[-1], float(times[-1])))[1:])
+    ref_hist = [[r[0][i] for r in recorded] for i in range(len(followers))]
+    in_hist = [[r[1][i] for r in recorded] for i in range(len(followers) + 1)]
     states = {"leader": hist[:, :4]}
     positions = {"leader": hist[:, :2]}
-    references = {"leader": np.stack([_leader_rows(plan, float(t))[0] for t in times])}
+    references = {"leader": plan.eval(np.minimum(times, plan.duration), order=0)[:, 0]}
     names = {"leader": "diffdrive"}
     l_phi: dict[str, FloatArray] = {}
-    ref_hist: list[list[FloatArray]] = [[] for _ in followers]
-    in_hist: list[list[FloatArray]] = [[] for _ in range(len(followers) + 1)]
-    for k, t in enumerate(times):
-        lrate, jet, hj = leader(float(t), hist[k, :4])
-        in_hist[0].append(np.array([hist[k, 3], lrate[2]]))  # the unicycle's applied [v, omega]
-        for i, R in enumerate(refs(jet, hj)):
-            ref_hist[i].append(R[0])
-            x = hist[k, offsets[i]:offsets[i + 1]]
-            u = tracking_inputs(mods[i], x, R, fgains[i], fparams[i], epsilon)
-            in_hist[i + 1].append(plant_inputs(mods[i], x, u, fparams[i]))
     inputs = {"leader": np.array(in_hist[0])}
     for i, (f, mod) in enumerate(zip(followers, mods, strict=True)):
         xs = hist[:, offsets[i]:offsets[i + 1]]
