@@ -37,15 +37,11 @@ EXAMPLE_EPSILON = 0.01
 
 
 def known_models() -> list[str]:
-    """The models that can be exported (:func:`flatsim.planning.models.model_names`)."""
-    return model_names()
+    """The models that can be exported (:func:`flatsim.models.names`, imported on use: the CLI
+    starts without NumPy)."""
+    from flatsim import models
 
-
-def model_names() -> list[str]:
-    """:func:`flatsim.planning.models.model_names` (imported on use: the CLI starts without NumPy)."""
-    from flatsim.planning.models import model_names as names
-
-    return names()
+    return models.names()
 
 
 def resolve(model: str | Model) -> Model:
@@ -62,34 +58,18 @@ def _check_model(name: object) -> str:
     return name
 
 
-def _renamed(ca_mod: Any, name: str, f: ca.Function) -> ca.Function:
-    """``f`` as an SX Function called ``name`` (same inputs, outputs and their names)."""
-    sx = f.sx_in()
-    return ca_mod.Function(name, sx, f.call(sx), f.name_in(), f.name_out())
-
-
 def model_functions(model: str | Model) -> dict[str, ca.Function]:
     """``{C name: casadi.Function}`` of every generated map of ``model``, named ``"<model>_<map>"``.
 
-    From ``flatsim.models.get(model).casadi_functions()`` where that package exists; the
-    differential drive falls back to :func:`flatsim.model.casadi_functions` (eqs 20-24,
-    35-42, 27-30), each map renamed ``diffdrive_<map>``.
+    From ``flatsim.models.get(model).casadi_functions()``.
 
     Raises
     ------
     ValueError
         For an unknown model (one line naming ``--model`` and the known models).
     """
-    import casadi as ca_mod
-
-    if not isinstance(model, str):
-        return {f.name(): f for f in model.casadi_functions().values()}
-    model = _check_model(model)
-    if model == "diffdrive" and model_names() == ["diffdrive"]:  # before flatsim.models: the generated maps
-        from flatsim import model as dd
-
-        return {f"diffdrive_{k}": _renamed(ca_mod, f"diffdrive_{k}", f) for k, f in dd.casadi_functions().items()}
-    return {f.name(): f for f in resolve(model).casadi_functions().values()}
+    found = model if not isinstance(model, str) else resolve(_check_model(model))
+    return {f.name(): f for f in found.casadi_functions().values()}
 
 
 def _diffdrive_tracking(ca_mod: Any) -> ca.Function:

@@ -102,12 +102,9 @@ def _times(t: ArrayLike, where: str) -> FloatArray:
 
 
 def model_names() -> list[str]:
-    """The robot models a scenario or an export may name: :func:`flatsim.models.names` where that
-    package exists, else ``["diffdrive"]`` (the dissertation's robot)."""
-    try:
-        from flatsim import models  # type: ignore[attr-defined,unused-ignore]
-    except ImportError:
-        return ["diffdrive"]
+    """The robot models a scenario or an export may name (:func:`flatsim.models.names`)."""
+    from flatsim import models
+
     return list(models.names())
 
 
@@ -115,7 +112,7 @@ def resolve(model: str | Model) -> Model:
     """The ``Model`` named ``model`` (:func:`flatsim.models.get`), or ``model`` itself."""
     if not isinstance(model, str):
         return model
-    from flatsim import models  # type: ignore[attr-defined,unused-ignore]
+    from flatsim import models
 
     found: Model = models.get(model)
     return found
