@@ -17,7 +17,7 @@ from derive.emit import HEADER, casadi_module, manifest, numpy_module
 from derive.errata.collect import errata_files
 from derive.flatness import flat_to_state
 from derive.models import specs as model_specs
-from derive.models.codegen import MODEL_MAPS, casadi_text, numpy_text
+from derive.models.codegen import casadi_text, display_count, numpy_text
 from derive.models.codegen import catalog as model_catalog
 from derive.models.codegen import markdown as model_markdown
 from derive.models.pipeline import derive as derive_model
@@ -48,7 +48,7 @@ def platform_files(name: str, first: int) -> tuple[dict[str, str], str]:
 
 
 #: platforms derived in a worker process when ``render`` runs in parallel (the slowest one)
-OFFLOADED = ("trailer",)
+OFFLOADED = ("car", "trailer")
 
 
 def model_files(pool: ProcessPoolExecutor | None = None) -> dict[str, str]:
@@ -58,7 +58,7 @@ def model_files(pool: ProcessPoolExecutor | None = None) -> dict[str, str]:
     firsts, first = {}, len(numbered()) + 1
     for spec in model_specs():  # each platform displays one formula per output of its maps
         firsts[spec.name] = first
-        first += len(MODEL_MAPS) + bool(spec.limits)
+        first += display_count(spec)
     futures = {name: pool.submit(platform_files, name, firsts[name]) for name in firsts
                if pool is not None and name in OFFLOADED}
     catalog = specs()

@@ -11,7 +11,10 @@ the heading. Everything here follows from three physical statements:
 3. the no-side-slip constraint: the axle midpoint has no lateral velocity.
 
 The dissertation prints the results (eq 13, taken from its reference [68]); here they are
-derived and the printed forms are compared in the errata.
+derived and the printed forms are compared in the errata. This module states the three
+physical statements; the Euler-Lagrange terms are derived from them by the generic
+:mod:`derive.models.lagrange`, run on the differential drive's spec
+(:mod:`derive.models.diffdrive`), the same code that derives every other platform.
 """
 
 from __future__ import annotations
@@ -20,6 +23,7 @@ from functools import cache
 
 import sympy as sp
 
+from derive.models import lagrange
 from derive.symbols import (
     I,
     b,
@@ -72,57 +76,55 @@ def kinetic_energy() -> sp.Expr:
     return sp.expand(sp.trigsimp(sp.expand(m * (v_cm.T * v_cm)[0] / 2 + I * theta_dot**2 / 2)))
 
 
-@cache
+def _spec():
+    """The differential drive's spec, whose torque-level model :mod:`derive.models.lagrange` derives."""
+    from derive.models.diffdrive import SPEC
+
+    return SPEC
+
+
 def mass_matrix() -> sp.Matrix:
     """Inertia matrix ``M(q)`` of eq 13: the Hessian of ``T`` in the velocities."""
-    return sp.hessian(kinetic_energy(), q_dot).applyfunc(sp.simplify)
+    return lagrange.mass_matrix(_spec())
 
 
-@cache
 def euler_lagrange_lhs() -> sp.Matrix:
     """Left side ``d/dt dT/dq_dot - dT/dq`` of the Euler-Lagrange equations (eq 12)."""
-    from derive.symbols import d_dt
-
-    T = kinetic_energy()
-    dT_dqd = sp.Matrix([sp.diff(T, s) for s in q_dot])
-    dT_dq = sp.Matrix([sp.diff(T, s) for s in q])
-    return (d_dt(dT_dqd, Q_JET) - dT_dq).applyfunc(sp.expand)
+    return lagrange.euler_lagrange_lhs(_spec())
 
 
-@cache
 def coriolis_vector() -> sp.Matrix:
     """Velocity-product terms ``h(q, q_dot) = lhs - M q_ddot`` of eq 12."""
-    return (euler_lagrange_lhs() - mass_matrix() * q_ddot).applyfunc(sp.simplify)
+    return lagrange.coriolis_vector(_spec())
 
 
-@cache
 def coriolis_matrix() -> sp.Matrix:
-    """Centripetal/Coriolis matrix ``V(q, q_dot)`` with ``V q_dot = h`` (eq 13).
-
-    ``h`` is homogeneous of degree two in ``q_dot``, so by Euler's theorem
-    ``h = (1/2) (dh/dq_dot) q_dot``; that factorisation is the one eq 13 prints.
-    """
-    return (coriolis_vector().jacobian(q_dot) / 2).applyfunc(sp.simplify)
+    """Centripetal/Coriolis matrix ``V(q, q_dot)`` with ``V q_dot = h`` (eq 13, Euler's theorem)."""
+    return lagrange.coriolis_matrix(_spec())
 
 
 @cache
-def generalized_forces() -> sp.Matrix:
-    """Generalised forces of the wheel tractions, by virtual work (right side of eq 12).
+def traction_power() -> sp.Expr:
+    """Power of the wheel tractions: the virtual work behind the right side of eq 12.
 
-    Traction ``tau_w / r`` acts along the heading at each wheel contact point; its power
-    is ``(tau_w / r) * heading . v_w`` and the generalised force is its gradient in
-    ``q_dot``. The right wheel is ``b`` to the right (``offset_left = -b``).
+    Traction ``tau_w / r`` acts along the heading at each wheel contact point; its power is
+    ``(tau_w / r) * heading . v_w``. The right wheel is ``b`` to the right
+    (``offset_left = -b``).
     """
     power = 0
     for tau_w, side in ((tau_r, -b), (tau_l, b)):
         power += (tau_w / r) * (heading.T * point_velocity(0, side))[0]
-    return sp.Matrix([sp.diff(power, s) for s in q_dot]).applyfunc(sp.simplify)
+    return power
 
 
-@cache
+def generalized_forces() -> sp.Matrix:
+    """Generalised forces of the wheel tractions: the gradient of :func:`traction_power` in ``q_dot``."""
+    return lagrange.generalized_forces(_spec())
+
+
 def input_matrix() -> sp.Matrix:
     """Actuation matrix ``E(q)`` with ``generalized_forces = E tau`` (eq 13)."""
-    return generalized_forces().jacobian(tau).applyfunc(sp.simplify)
+    return lagrange.input_matrix(_spec())
 
 
 @cache

@@ -4,6 +4,8 @@ Dissertation eqs 9-11 and 14-24. The admissible velocities are ``q_dot = S(q) v_
 quasi-velocities ``v_bar = [v, omega]`` (forward speed of the axle midpoint and yaw rate);
 multiplying eq 12 by ``S^T`` removes the constraint force, and ``q_ddot = S v_bar_dot +
 S_dot v_bar`` gives the reduced dynamics ``M_bar v_bar_dot + V_bar = E_bar tau`` (eq 18).
+Every step is the generic :mod:`derive.models.lagrange` run on the differential drive's
+spec (:mod:`derive.models.diffdrive`); this module keeps the dissertation's names.
 """
 
 from __future__ import annotations
@@ -13,7 +15,8 @@ from functools import cache
 import sympy as sp
 
 from derive import lagrangian as lg
-from derive.symbols import d_dt, omega, omega_dot, tau_l, tau_r, theta, theta_dot, v, v_dot, x, y
+from derive.models import lagrange
+from derive.symbols import omega, omega_dot, tau_l, tau_r, theta, v, v_dot, x, y
 
 v_bar = sp.Matrix([v, omega])
 v_bar_dot = sp.Matrix([v_dot, omega_dot])
@@ -22,50 +25,44 @@ state = sp.Matrix([x, y, theta, v, omega])
 torque = sp.Matrix([tau_r, tau_l])
 
 
-@cache
+def _spec():
+    from derive.models.diffdrive import SPEC
+
+    return SPEC
+
+
 def null_space() -> sp.Matrix:
     """``S(q)`` of eq 9: ``q_dot = S v_bar`` for every velocity that satisfies eq 1.
 
-    Solves ``heading . p_dot = v``, ``v_y = 0``, ``theta_dot = omega`` for ``q_dot`` and
-    takes the Jacobian in ``v_bar``.
+    Solves the constraint ``A q_dot = 0`` (eq 1) with ``v = heading . p_dot`` and
+    ``omega = theta_dot`` for ``q_dot`` and takes the Jacobian in ``v_bar``
+    (:func:`derive.models.pipeline.null_space`, cached in :func:`derive.models.lagrange.null_space`).
     """
-    forward = (lg.heading.T * lg.point_velocity(0, 0))[0]
-    eqs = [forward - v, lg.lateral_velocity(), lg.q_dot[2] - omega]
-    sol = sp.solve(eqs, list(lg.q_dot), dict=True)[0]
-    q_dot = sp.Matrix([sp.simplify(sol[s]) for s in lg.q_dot])
-    return q_dot.jacobian(v_bar)
+    return lagrange.null_space(_spec())
 
 
 def on_manifold(expr):
     """Substitute the admissible velocities ``q_dot = S v_bar`` (eq 16) into ``expr``."""
-    q_dot = null_space() * v_bar
-    return expr.subs(dict(zip(lg.q_dot, q_dot, strict=True)))
+    return lagrange.on_manifold(_spec(), expr)
 
 
-@cache
 def reduced_mass_matrix() -> sp.Matrix:
     """``M_bar = S^T M S`` (eqs 14-15, 19)."""
-    S = null_space()
-    return (S.T * lg.mass_matrix() * S).applyfunc(sp.simplify)
+    return lagrange.reduced_mass_matrix(_spec())
 
 
-@cache
 def reduced_velocity_terms() -> sp.Matrix:
     """``V_bar = S^T (M S_dot + V S) v_bar`` (eq 18, left column of eq 19).
 
     Eq 18 prints ``S^T (M S_dot + V S v_bar)``; the product with ``v_bar`` applies to both
     terms (it comes from ``M S_dot v_bar + V S v_bar``).
     """
-    S = null_space()
-    S_dot = on_manifold(d_dt(S, {theta: theta_dot}))
-    V = on_manifold(lg.coriolis_matrix())
-    return (S.T * (lg.mass_matrix() * S_dot + V * S) * v_bar).applyfunc(sp.simplify)
+    return lagrange.reduced_velocity_terms(_spec())
 
 
-@cache
 def reduced_input_matrix() -> sp.Matrix:
     """``E_bar = S^T E`` (eqs 14-15, right side of eq 19)."""
-    return (null_space().T * lg.input_matrix()).applyfunc(sp.simplify)
+    return lagrange.reduced_input_matrix(_spec())
 
 
 @cache
@@ -74,45 +71,32 @@ def constraint_check() -> sp.Matrix:
     return (lg.constraint_matrix() * null_space()).applyfunc(sp.simplify)
 
 
-@cache
 def quasi_velocity_rates() -> sp.Matrix:
     """``v_bar_dot = M_bar^{-1} (E_bar tau - V_bar)`` (eq 20, last two rows of eq 23)."""
-    Mb = reduced_mass_matrix()
-    rhs = reduced_input_matrix() * torque - reduced_velocity_terms()
-    return (Mb.inv() * rhs).applyfunc(sp.simplify)
+    return lagrange.quasi_velocity_rates(_spec())
 
 
-@cache
 def reduced_dynamics() -> sp.Matrix:
     """State derivative ``f(x, u)`` of the reduced model, ``x = [x, y, theta, v, omega]``,
     ``u = [tau_r, tau_l]`` (eqs 20-24)."""
-    return sp.Matrix.vstack(null_space() * v_bar, quasi_velocity_rates())
+    return lagrange.reduced_dynamics(_spec())
 
 
-@cache
 def torque_from_rates() -> sp.Matrix:
     """Inverse dynamics ``tau = E_bar^{-1} (M_bar v_bar_dot + V_bar)`` (eq 19 solved for tau)."""
-    Eb = reduced_input_matrix()
-    rhs = reduced_mass_matrix() * v_bar_dot + reduced_velocity_terms()
-    return (Eb.inv() * rhs).applyfunc(sp.simplify)
+    return lagrange.torque_from_rates(_spec())
 
 
-@cache
 def constraint_multiplier() -> sp.Expr:
     """Constraint force ``lambda`` of eq 12 on the admissible motion, given state and torque.
 
-    Solves eq 12 together with the differentiated constraint ``A q_ddot + A_dot q_dot = 0``
-    for ``q_ddot`` and ``lambda``, then substitutes ``q_dot = S v_bar``. It is the lateral
-    force the wheels must carry to prevent side slip (compare with a friction limit).
+    :func:`derive.models.lagrange.constraint_multipliers` (``lambda`` given the motion) with
+    ``v_bar_dot`` of eq 20. It is the lateral force the
+    wheels must carry to prevent side slip (compare with a friction limit).
     """
-    A = lg.constraint_matrix()
-    M, V, E = lg.mass_matrix(), lg.coriolis_matrix(), lg.input_matrix()
-    A_dot = d_dt(A, {theta: lg.q_dot[2]})
-    # [[M, A^T], [A, 0]] [q_ddot; lambda] = [E tau - V q_dot; -A_dot q_dot]
-    kkt = sp.Matrix.vstack(sp.Matrix.hstack(M, A.T), sp.Matrix.hstack(A, sp.zeros(1, 1)))
-    rhs = sp.Matrix.vstack(E * lg.tau - V * lg.q_dot, -A_dot * lg.q_dot)
-    solution = on_manifold(kkt).LUsolve(on_manifold(rhs))
-    return sp.simplify(solution[3])
+    spec = _spec()
+    rates = dict(zip(lagrange.quasi_rates(spec), lagrange.quasi_velocity_rates(spec), strict=True))
+    return sp.simplify(lagrange.constraint_multipliers(spec)[0].subs(rates, simultaneous=True))
 
 
 @cache

@@ -323,6 +323,336 @@ def _car_limit_values():
     )
 
 
+def _car_torque_dynamics():
+    """Build the CasADi Function ``car_torque_dynamics``: Torque-level model x' = f(x, tau).
+
+    Dissertation eqs 20-24 for this platform (Euler-Lagrange, eq 12, projected on S(q), eqs 14-19;
+    derived). Formula: (G39) in generated/EQUATIONS.md. Same inputs (and units) and named quantities as
+    numpy_model.car_torque_dynamics; operations after CSE: 15 additions, 43 multiplications, 4
+    divisions, 5 function calls (cos 2, sin 2, tan 1).
+    """
+    state = ca.SX.sym("state", 6)
+    torque = ca.SX.sym("torque", 2)
+    params = ca.SX.sym("params", 6)
+    theta = state[2]
+    v = state[3]
+    delta = state[4]
+    delta_dot = state[5]
+    tau_d = torque[0]
+    tau_s = torque[1]
+    L = params[0]
+    m = params[1]
+    I = params[2]
+    d = params[3]
+    r = params[4]
+    J_s = params[5]
+    c0 = ca.cos(delta)
+    c1 = ca.sin(delta)
+    c2 = delta_dot*r*v
+    c3 = c1*c2
+    c4 = L**2
+    c5 = c0**2
+    c6 = r*tau_s
+    c7 = L*c1
+    c8 = d**2
+    c9 = c8*m
+    c10 = c4*c5*m
+    c11 = 1/(r*(I*c5 - I - c10 + c5*c8*m - c9))
+    c12 = J_s*c6
+    return ca.Function(
+        "car_torque_dynamics",
+        [state, torque, params],
+        [ca.vertcat(
+            v*ca.cos(theta),
+            v*ca.sin(theta),
+            v*ca.tan(delta)/L,
+            c11*(I*c3 - c0**3*c4*tau_d + c3*c9 + c5*c6*c7)/c0,
+            delta_dot,
+            c11*(I*c5*c6 - I*c6 + J_s*L*c2*m + J_s*c0*c7*tau_d - c10*c6 + c12*c5 - c12 + c5*c6*c9 - c6*c9)/J_s,
+        )],
+        ["state", "torque", "params"],
+        ["state_dot"],
+    )
+
+
+def _car_inverse_dynamics():
+    """Build the CasADi Function ``car_inverse_dynamics``: Torques that give the quasi-velocity rates nu'.
+
+    Dissertation eq 19 solved for tau (derived). Formula: (G40) in generated/EQUATIONS.md. Same inputs
+    (and units) and named quantities as numpy_model.car_inverse_dynamics; operations after CSE: 12
+    additions, 30 multiplications, 2 divisions, 2 function calls (cos 1, sin 1).
+    """
+    state = ca.SX.sym("state", 6)
+    rates = ca.SX.sym("rates", 2)
+    params = ca.SX.sym("params", 6)
+    v = state[3]
+    delta = state[4]
+    delta_dot = state[5]
+    v_dot = rates[0]
+    delta_ddot = rates[1]
+    L = params[0]
+    m = params[1]
+    I = params[2]
+    d = params[3]
+    r = params[4]
+    J_s = params[5]
+    c0 = L**2
+    c1 = ca.cos(delta)
+    c2 = c1**3
+    c3 = c1*v_dot
+    c4 = ca.sin(delta)
+    c5 = delta_dot*v
+    c6 = c4*c5
+    c7 = c2*v_dot
+    c8 = d**2
+    c9 = c8*m
+    c10 = c7*m
+    c11 = c1**2
+    c12 = L*c11*delta_ddot
+    return ca.Function(
+        "car_inverse_dynamics",
+        [state, rates, params],
+        [ca.vertcat(
+            r*(I*c3 + I*c6 - I*c7 + J_s*c12*c4 + J_s*c3 + J_s*c6 - J_s*c7 + c0*c10 - c10*c8 + c3*c9 + c6*c9)/(c0*c2),
+            J_s*(c12 + c3*c4 + c5)/(L*c11),
+        )],
+        ["state", "rates", "params"],
+        ["torque"],
+    )
+
+
+def _car_constraint_forces():
+    """Build the CasADi Function ``car_constraint_forces``: Constraint forces lambda of eq 12 along a motion (state and nu').
+
+    Dissertation eq 12 on the admissible motion (derived). Formula: (G41) in generated/EQUATIONS.md.
+    Same inputs (and units) and named quantities as numpy_model.car_constraint_forces; operations after
+    CSE: 10 additions, 29 multiplications, 3 divisions, 2 function calls (cos 1, sin 1).
+    """
+    state = ca.SX.sym("state", 6)
+    rates = ca.SX.sym("rates", 2)
+    params = ca.SX.sym("params", 6)
+    v = state[3]
+    delta = state[4]
+    delta_dot = state[5]
+    v_dot = rates[0]
+    delta_ddot = rates[1]
+    L = params[0]
+    m = params[1]
+    I = params[2]
+    d = params[3]
+    J_s = params[5]
+    c0 = L**(-2)
+    c1 = ca.cos(delta)
+    c2 = c1**2
+    c3 = delta_dot*v
+    c4 = d*m
+    c5 = L*c4
+    c6 = c1*ca.sin(delta)
+    c7 = c6*v**2
+    c8 = c6*v_dot
+    c9 = d**2*m
+    c10 = I*c3 + I*c8 + J_s*L*c2*delta_ddot + J_s*c3 + J_s*c8 + c3*c9 + c4*c7 + c8*c9
+    return ca.Function(
+        "car_constraint_forces",
+        [state, rates, params],
+        [ca.vertcat(
+            c0*(-L*c7*m + c10 - c3*c5 - c5*c8)/c2,
+            -c0*c10/c1**3,
+        )],
+        ["state", "rates", "params"],
+        ["lambda"],
+    )
+
+
+def _car_kinetic_energy():
+    """Build the CasADi Function ``car_kinetic_energy``: Kinetic energy T on the admissible motion.
+
+    Dissertation the spec's kinetic energy with q' = S(q) nu (eq 16). Formula: (G42) in
+    generated/EQUATIONS.md. Same inputs (and units) and named quantities as
+    numpy_model.car_kinetic_energy; operations after CSE: 8 additions, 22 multiplications, 3 divisions,
+    2 function calls (cos 1, sin 1).
+    """
+    state = ca.SX.sym("state", 6)
+    params = ca.SX.sym("params", 6)
+    v = state[3]
+    delta = state[4]
+    delta_dot = state[5]
+    L = params[0]
+    m = params[1]
+    I = params[2]
+    d = params[3]
+    J_s = params[5]
+    c0 = (1/2)*J_s
+    c1 = v**2
+    c2 = (1/2)*c1
+    c3 = c2*m
+    c4 = L**(-2)
+    c5 = I*c2*c4
+    c6 = c0*c1*c4
+    c7 = c3*c4*d**2
+    c8 = ca.cos(delta)
+    c9 = c8**(-2)
+    return ca.Function(
+        "car_kinetic_energy",
+        [state, params],
+        [ca.vertcat(
+            J_s*delta_dot*v*ca.sin(delta)/(L*c8) + c0*delta_dot**2 + c3 + c5*c9 - c5 + c6*c9 - c6 + c7*c9 - c7,
+        )],
+        ["state", "params"],
+        ["energy"],
+    )
+
+
+def _car_flat_to_torque_state():
+    """Build the CasADi Function ``car_flat_to_torque_state``: Torque-model state from the flat jet F..F^(4).
+
+    Dissertation eq 39 for the torque model (from the proved parametrisation). Formula: (G43) in
+    generated/EQUATIONS.md. Same inputs (and units) and named quantities as
+    numpy_model.car_flat_to_torque_state; operations after CSE: 8 additions, 30 multiplications, 4
+    divisions, 5 function calls (atan 1, atan2 1, sqrt 3).
+    """
+    flat = ca.SX.sym("flat", 5, 2)
+    params = ca.SX.sym("params", 6)
+    F1 = flat[0, 0]
+    F2 = flat[0, 1]
+    F1_d1 = flat[1, 0]
+    F2_d1 = flat[1, 1]
+    F1_d2 = flat[2, 0]
+    F2_d2 = flat[2, 1]
+    F1_d3 = flat[3, 0]
+    F2_d3 = flat[3, 1]
+    L = params[0]
+    c0 = F1_d1**2 + F2_d1**2
+    c1 = F1_d1*F2_d2 - F1_d2*F2_d1
+    c2 = c0**(-3/2)
+    c3 = L*c2
+    c4 = 1/(L**2*c1**2/c0**3 + 1)
+    c5 = c3*c4
+    c6 = 3*L*c1/c0**(5/2)
+    return ca.Function(
+        "car_flat_to_torque_state",
+        [flat, params],
+        [ca.vertcat(
+            F1,
+            F2,
+            ca.atan2(F2_d1, F1_d1),
+            ca.sqrt(c0),
+            ca.atan(c1*c3),
+            F1_d1*F2_d3*c5 + F1_d2*c4*(-F1_d1*c6 + F2_d2*L*c2) - F1_d3*F2_d1*c5 + F2_d2*c4*(-F1_d2*c3 - F2_d1*c6),
+        )],
+        ["flat", "params"],
+        ["state"],
+    )
+
+
+def _car_flat_to_torque():
+    """Build the CasADi Function ``car_flat_to_torque``: Torques from the flat jet F..F^(4).
+
+    Dissertation eq 19 on the flat parametrisation (derived, proved). Formula: (G44) in
+    generated/EQUATIONS.md. Same inputs (and units) and named quantities as
+    numpy_model.car_flat_to_torque; operations after CSE: 64 additions, 173 multiplications, 15
+    divisions, 7 function calls (sqrt 7).
+    """
+    flat = ca.SX.sym("flat", 5, 2)
+    params = ca.SX.sym("params", 6)
+    F1_d1 = flat[1, 0]
+    F2_d1 = flat[1, 1]
+    F1_d2 = flat[2, 0]
+    F2_d2 = flat[2, 1]
+    F1_d3 = flat[3, 0]
+    F2_d3 = flat[3, 1]
+    F1_d4 = flat[4, 0]
+    F2_d4 = flat[4, 1]
+    L = params[0]
+    m = params[1]
+    I = params[2]
+    d = params[3]
+    r = params[4]
+    J_s = params[5]
+    c0 = L**2
+    c1 = F1_d1*F2_d2
+    c2 = F1_d2*F2_d1
+    c3 = c1 - c2
+    c4 = c3**2
+    c5 = F1_d1**2
+    c6 = F2_d1**2
+    c7 = c5 + c6
+    c8 = c0/c7**3
+    c9 = c4*c8 + 1
+    c10 = c9**(3/2)
+    c11 = ca.sqrt(c7)
+    c12 = F1_d1*F1_d2
+    c13 = F2_d1*F2_d2
+    c14 = c12 + c13
+    c15 = c14/c11
+    c16 = 1/ca.sqrt(c9)
+    c17 = I*c16
+    c18 = J_s*c15
+    c19 = 1/c10
+    c20 = c15*c19
+    c21 = c20*m
+    c22 = d**2
+    c23 = c16*c22*m
+    c24 = 1/c9
+    c25 = c7**(-3/2)
+    c26 = L*c25
+    c27 = c24*c26
+    c28 = F2_d3*c27
+    c29 = F1_d3*c27
+    c30 = c7**(-5/2)
+    c31 = L*c30
+    c32 = 3*c31
+    c33 = c3*c32
+    c34 = -F1_d1*c33 + F2_d2*L*c25
+    c35 = c24*c34
+    c36 = -F1_d2*c26 - F2_d1*c33
+    c37 = F1_d1*c28 + F1_d2*c35 - F2_d1*c29 + F2_d2*c24*c36
+    c38 = L*c3
+    c39 = c37*c38/c7
+    c40 = L*c24
+    c41 = 3*c30*c40
+    c42 = c9**(-2)
+    c43 = L**3
+    c44 = c7**(-9/2)
+    c45 = 2*c3
+    c46 = c42*c43*c44*c45
+    c47 = F1_d1*F2_d1
+    c48 = F2_d3*c47
+    c49 = -c26
+    c50 = F2_d2*c24
+    c51 = c45*c8
+    c52 = c42*c51
+    c53 = c34*c52
+    c54 = c36*c52
+    c55 = F2_d3*c5
+    c56 = F1_d3*c41
+    c57 = c7**(-7/2)
+    c58 = 15*c38*c57
+    c59 = c12*c32 - c13*c32 + c47*c58
+    c60 = 6*c31
+    c61 = F1_d2*c24
+    c62 = 6*c0*c4/c7**4
+    c63 = c42*(F1_d1*c62 - F2_d2*c51)
+    c64 = c26*c63
+    c65 = F1_d1*F2_d3
+    c66 = F1_d3*F2_d1
+    c67 = F1_d2*c34
+    c68 = F2_d2*c36
+    c69 = c42*(F1_d2*c51 + F2_d1*c62)
+    c70 = c26*c69
+    c71 = F1_d1*F2_d4*c27 + F1_d2*(c28 - c41*c55 + c47*c56 + c50*c59 + c61*(15*L*c3*c5*c57 - c1*c60 - c33) + c63*c67 + c63*c68 + c64*c65 - c64*c66) + F1_d3*(F1_d1*c2*c41 - F1_d3*c46*c6 + c13*c54 + c2*c53 + c35 + c46*c48 + c50*(c32*c6 + c49)) - F1_d4*F2_d1*c27 + F2_d2*(-c29 - c41*c48 + c50*(c2*c60 - c33 + c58*c6) + c56*c6 + c59*c61 + c65*c70 - c66*c70 + c67*c69 + c68*c69) + F2_d3*(2*F1_d1*F1_d3*F2_d1*c3*c42*c43*c44 + F1_d2*c24*(-c32*c5 - c49) - F2_d1*c1*c41 - c1*c54 - c12*c53 + c24*c36 - c46*c55)
+    return ca.Function(
+        "car_flat_to_torque",
+        [flat, params],
+        [ca.vertcat(
+            c10*r*(-I*c20 + J_s*c0*c19*c25*c3*c71 + J_s*c16*c39 + c0*c21 + c15*c17 + c15*c23 + c16*c18 + c17*c39 - c18*c19 - c21*c22 + c23*c39)/c0,
+            J_s*c9*(c11*c37 + c14*c3*c40/c7**2 + c40*c71)/L,
+        )],
+        ["flat", "params"],
+        ["torque"],
+    )
+
+
 _BUILDERS = {
     "car_dynamics": _car_dynamics,
     "car_flat_to_state": _car_flat_to_state,
@@ -334,6 +664,12 @@ _BUILDERS = {
     "car_plant_input": _car_plant_input,
     "car_flat_to_tracking_state": _car_flat_to_tracking_state,
     "car_limit_values": _car_limit_values,
+    "car_torque_dynamics": _car_torque_dynamics,
+    "car_inverse_dynamics": _car_inverse_dynamics,
+    "car_constraint_forces": _car_constraint_forces,
+    "car_kinetic_energy": _car_kinetic_energy,
+    "car_flat_to_torque_state": _car_flat_to_torque_state,
+    "car_flat_to_torque": _car_flat_to_torque,
 }
 
 

@@ -20,7 +20,7 @@ def _rows(rows):
     return flat.reshape(flat.shape[:-1] + (len(rows), len(rows[0])))
 
 
-__all__ = ["MODEL", "car_dynamics", "car_flat_to_state", "car_flat_to_input", "car_state_to_flat", "car_state_to_jet", "car_decouple", "car_tracking_dynamics", "car_plant_input", "car_flat_to_tracking_state", "car_limit_values"]
+__all__ = ["MODEL", "car_dynamics", "car_flat_to_state", "car_flat_to_input", "car_state_to_flat", "car_state_to_jet", "car_decouple", "car_tracking_dynamics", "car_plant_input", "car_flat_to_tracking_state", "car_limit_values", "car_torque_dynamics", "car_inverse_dynamics", "car_constraint_forces", "car_kinetic_energy", "car_flat_to_torque_state", "car_flat_to_torque"]
 
 MODEL = {
     "default_params": {
@@ -57,7 +57,13 @@ MODEL = {
         "car_tracking_dynamics",
         "car_plant_input",
         "car_flat_to_tracking_state",
-        "car_limit_values"
+        "car_limit_values",
+        "car_torque_dynamics",
+        "car_inverse_dynamics",
+        "car_constraint_forces",
+        "car_kinetic_energy",
+        "car_flat_to_torque_state",
+        "car_flat_to_torque"
     ],
     "name": "car",
     "param_names": [
@@ -88,6 +94,54 @@ MODEL = {
         "delta"
     ],
     "title": "Kinematic bicycle (car-like robot): rear-wheel drive, front steering",
+    "torque": {
+        "default_params": {
+            "I": 0.05,
+            "J_s": 0.002,
+            "L": 0.25,
+            "d": 0.1,
+            "m": 4.0,
+            "r": 0.04
+        },
+        "flat_order": 4,
+        "param_names": [
+            "L",
+            "m",
+            "I",
+            "d",
+            "r",
+            "J_s"
+        ],
+        "param_units": {
+            "I": "kg m^2",
+            "J_s": "kg m^2",
+            "L": "m",
+            "d": "m",
+            "m": "kg",
+            "r": "m"
+        },
+        "proved": [
+            "energy balance d/dt T - tau . E_bar^T nu (constraint forces do no work, eq 10)",
+            "inverse dynamics f(x, tau(x, nu'))_nu - nu' (eq 19)",
+            "torque model on the flat jet d/dt x(F) - f(x(F), tau(F)) (eq 34): the kinematic residuals above and the inverse-dynamics identity under substitution"
+        ],
+        "rate_names": [
+            "v_dot",
+            "delta_ddot"
+        ],
+        "state_names": [
+            "x",
+            "y",
+            "theta",
+            "v",
+            "delta",
+            "delta_dot"
+        ],
+        "torque_names": [
+            "tau_d",
+            "tau_s"
+        ]
+    },
     "tracking_input_names": [
         "j",
         "delta_dot"
@@ -105,6 +159,8 @@ MODEL = {
         "delta": "rad",
         "delta_dot": "rad/s",
         "j": "m/s^3",
+        "tau_d": "N m",
+        "tau_s": "N m",
         "theta": "rad",
         "v": "m/s",
         "x": "m",
@@ -498,4 +554,378 @@ def car_limit_values(flat, params):
     return _vec([
         abs(np.arctan(L*c0*c1)),
         c1*abs(c0),
+    ])
+
+
+def car_torque_dynamics(state, torque, params):
+    """Torque-level model x' = f(x, tau).
+
+    Dissertation eqs 20-24 for this platform (Euler-Lagrange, eq 12, projected on S(q), eqs 14-19; derived). Formula: (G39) in generated/EQUATIONS.md.
+
+    Operations after CSE: 15 additions, 43 multiplications, 4 divisions, 5 function calls (cos 2, sin 2, tan 1).
+
+    Parameters
+    ----------
+    state : array_like, shape (..., 6)
+        [x, y, theta, v, delta, delta_dot] in m, m, rad, m/s, rad, rad/s
+    torque : array_like, shape (..., 2)
+        [tau_d, tau_s] in N m, N m
+    params : array_like, shape (..., 6)
+        [L, m, I, d, r, J_s] in m, kg, kg m^2, m, m, kg m^2 (kinematic, then torque-model parameters)
+
+    Returns
+    -------
+    state_dot : ndarray, shape (..., 6)
+        d/dt [x, y, theta, v, delta, delta_dot] in m, m, rad, m/s, rad, rad/s/s
+    """
+    state = np.asarray(state, dtype=float)
+    theta = state[..., 2]
+    v = state[..., 3]
+    delta = state[..., 4]
+    delta_dot = state[..., 5]
+    torque = np.asarray(torque, dtype=float)
+    tau_d = torque[..., 0]
+    tau_s = torque[..., 1]
+    params = np.asarray(params, dtype=float)
+    L = params[..., 0]
+    m = params[..., 1]
+    I = params[..., 2]
+    d = params[..., 3]
+    r = params[..., 4]
+    J_s = params[..., 5]
+    c0 = np.cos(delta)
+    c1 = np.sin(delta)
+    c2 = delta_dot*r*v
+    c3 = c1*c2
+    c4 = L**2
+    c5 = c0**2
+    c6 = r*tau_s
+    c7 = L*c1
+    c8 = d**2
+    c9 = c8*m
+    c10 = c4*c5*m
+    c11 = 1/(r*(I*c5 - I - c10 + c5*c8*m - c9))
+    c12 = J_s*c6
+    return _vec([
+        v*np.cos(theta),
+        v*np.sin(theta),
+        v*np.tan(delta)/L,
+        c11*(I*c3 - c0**3*c4*tau_d + c3*c9 + c5*c6*c7)/c0,
+        delta_dot,
+        c11*(I*c5*c6 - I*c6 + J_s*L*c2*m + J_s*c0*c7*tau_d - c10*c6 + c12*c5 - c12 + c5*c6*c9 - c6*c9)/J_s,
+    ])
+
+
+def car_inverse_dynamics(state, rates, params):
+    """Torques that give the quasi-velocity rates nu'.
+
+    Dissertation eq 19 solved for tau (derived). Formula: (G40) in generated/EQUATIONS.md.
+
+    Operations after CSE: 12 additions, 30 multiplications, 2 divisions, 2 function calls (cos 1, sin 1).
+
+    Parameters
+    ----------
+    state : array_like, shape (..., 6)
+        [x, y, theta, v, delta, delta_dot] in m, m, rad, m/s, rad, rad/s
+    rates : array_like, shape (..., 2)
+        [v_dot, delta_ddot] in m/s^2, rad/s^2
+    params : array_like, shape (..., 6)
+        [L, m, I, d, r, J_s] in m, kg, kg m^2, m, m, kg m^2 (kinematic, then torque-model parameters)
+
+    Returns
+    -------
+    torque : ndarray, shape (..., 2)
+        [tau_d, tau_s] in N m, N m
+    """
+    state = np.asarray(state, dtype=float)
+    v = state[..., 3]
+    delta = state[..., 4]
+    delta_dot = state[..., 5]
+    rates = np.asarray(rates, dtype=float)
+    v_dot = rates[..., 0]
+    delta_ddot = rates[..., 1]
+    params = np.asarray(params, dtype=float)
+    L = params[..., 0]
+    m = params[..., 1]
+    I = params[..., 2]
+    d = params[..., 3]
+    r = params[..., 4]
+    J_s = params[..., 5]
+    c0 = L**2
+    c1 = np.cos(delta)
+    c2 = c1**3
+    c3 = c1*v_dot
+    c4 = np.sin(delta)
+    c5 = delta_dot*v
+    c6 = c4*c5
+    c7 = c2*v_dot
+    c8 = d**2
+    c9 = c8*m
+    c10 = c7*m
+    c11 = c1**2
+    c12 = L*c11*delta_ddot
+    return _vec([
+        r*(I*c3 + I*c6 - I*c7 + J_s*c12*c4 + J_s*c3 + J_s*c6 - J_s*c7 + c0*c10 - c10*c8 + c3*c9 + c6*c9)/(c0*c2),
+        J_s*(c12 + c3*c4 + c5)/(L*c11),
+    ])
+
+
+def car_constraint_forces(state, rates, params):
+    """Constraint forces lambda of eq 12 along a motion (state and nu').
+
+    Dissertation eq 12 on the admissible motion (derived). Formula: (G41) in generated/EQUATIONS.md.
+
+    The lateral force each no-slip constraint carries (compare with a friction limit).
+
+    Operations after CSE: 10 additions, 29 multiplications, 3 divisions, 2 function calls (cos 1, sin 1).
+
+    Parameters
+    ----------
+    state : array_like, shape (..., 6)
+        [x, y, theta, v, delta, delta_dot] in m, m, rad, m/s, rad, rad/s
+    rates : array_like, shape (..., 2)
+        [v_dot, delta_ddot] in m/s^2, rad/s^2
+    params : array_like, shape (..., 6)
+        [L, m, I, d, r, J_s] in m, kg, kg m^2, m, m, kg m^2 (kinematic, then torque-model parameters)
+
+    Returns
+    -------
+    lambda : ndarray, shape (..., 2)
+        [lambda_1..lambda_2] in N (one per constraint row)
+    """
+    state = np.asarray(state, dtype=float)
+    v = state[..., 3]
+    delta = state[..., 4]
+    delta_dot = state[..., 5]
+    rates = np.asarray(rates, dtype=float)
+    v_dot = rates[..., 0]
+    delta_ddot = rates[..., 1]
+    params = np.asarray(params, dtype=float)
+    L = params[..., 0]
+    m = params[..., 1]
+    I = params[..., 2]
+    d = params[..., 3]
+    J_s = params[..., 5]
+    c0 = L**(-2)
+    c1 = np.cos(delta)
+    c2 = c1**2
+    c3 = delta_dot*v
+    c4 = d*m
+    c5 = L*c4
+    c6 = c1*np.sin(delta)
+    c7 = c6*v**2
+    c8 = c6*v_dot
+    c9 = d**2*m
+    c10 = I*c3 + I*c8 + J_s*L*c2*delta_ddot + J_s*c3 + J_s*c8 + c3*c9 + c4*c7 + c8*c9
+    return _vec([
+        c0*(-L*c7*m + c10 - c3*c5 - c5*c8)/c2,
+        -c0*c10/c1**3,
+    ])
+
+
+def car_kinetic_energy(state, params):
+    """Kinetic energy T on the admissible motion.
+
+    Dissertation the spec's kinetic energy with q' = S(q) nu (eq 16). Formula: (G42) in generated/EQUATIONS.md.
+
+    Operations after CSE: 8 additions, 22 multiplications, 3 divisions, 2 function calls (cos 1, sin 1).
+
+    Parameters
+    ----------
+    state : array_like, shape (..., 6)
+        [x, y, theta, v, delta, delta_dot] in m, m, rad, m/s, rad, rad/s
+    params : array_like, shape (..., 6)
+        [L, m, I, d, r, J_s] in m, kg, kg m^2, m, m, kg m^2 (kinematic, then torque-model parameters)
+
+    Returns
+    -------
+    energy : ndarray, shape (..., 1)
+        [T] in J
+    """
+    state = np.asarray(state, dtype=float)
+    v = state[..., 3]
+    delta = state[..., 4]
+    delta_dot = state[..., 5]
+    params = np.asarray(params, dtype=float)
+    L = params[..., 0]
+    m = params[..., 1]
+    I = params[..., 2]
+    d = params[..., 3]
+    J_s = params[..., 5]
+    c0 = (1/2)*J_s
+    c1 = v**2
+    c2 = (1/2)*c1
+    c3 = c2*m
+    c4 = L**(-2)
+    c5 = I*c2*c4
+    c6 = c0*c1*c4
+    c7 = c3*c4*d**2
+    c8 = np.cos(delta)
+    c9 = c8**(-2)
+    return _vec([
+        J_s*delta_dot*v*np.sin(delta)/(L*c8) + c0*delta_dot**2 + c3 + c5*c9 - c5 + c6*c9 - c6 + c7*c9 - c7,
+    ])
+
+
+def car_flat_to_torque_state(flat, params):
+    """Torque-model state from the flat jet F..F^(4).
+
+    Dissertation eq 39 for the torque model (from the proved parametrisation). Formula: (G43) in generated/EQUATIONS.md.
+
+    forward branch v > 0, |delta| < pi/2
+
+    Operations after CSE: 8 additions, 30 multiplications, 4 divisions, 5 function calls (atan 1, atan2 1, sqrt 3).
+
+    Parameters
+    ----------
+    flat : array_like, shape (..., 5, 2)
+        rows F, F', ... (derivatives 0..4 of the flat output) in m, m/s, m/s^2, m/s^3, m/s^4
+    params : array_like, shape (..., 6)
+        [L, m, I, d, r, J_s] in m, kg, kg m^2, m, m, kg m^2 (kinematic, then torque-model parameters)
+
+    Returns
+    -------
+    state : ndarray, shape (..., 6)
+        [x, y, theta, v, delta, delta_dot] in m, m, rad, m/s, rad, rad/s
+    """
+    flat = np.asarray(flat, dtype=float)
+    F1 = flat[..., 0, 0]
+    F2 = flat[..., 0, 1]
+    F1_d1 = flat[..., 1, 0]
+    F2_d1 = flat[..., 1, 1]
+    F1_d2 = flat[..., 2, 0]
+    F2_d2 = flat[..., 2, 1]
+    F1_d3 = flat[..., 3, 0]
+    F2_d3 = flat[..., 3, 1]
+    params = np.asarray(params, dtype=float)
+    L = params[..., 0]
+    c0 = F1_d1**2 + F2_d1**2
+    c1 = F1_d1*F2_d2 - F1_d2*F2_d1
+    c2 = c0**(-3/2)
+    c3 = L*c2
+    c4 = 1/(L**2*c1**2/c0**3 + 1)
+    c5 = c3*c4
+    c6 = 3*L*c1/c0**(5/2)
+    return _vec([
+        F1,
+        F2,
+        np.arctan2(F2_d1, F1_d1),
+        np.sqrt(c0),
+        np.arctan(c1*c3),
+        F1_d1*F2_d3*c5 + F1_d2*c4*(-F1_d1*c6 + F2_d2*L*c2) - F1_d3*F2_d1*c5 + F2_d2*c4*(-F1_d2*c3 - F2_d1*c6),
+    ])
+
+
+def car_flat_to_torque(flat, params):
+    """Torques from the flat jet F..F^(4).
+
+    Dissertation eq 19 on the flat parametrisation (derived, proved). Formula: (G44) in generated/EQUATIONS.md.
+
+    forward branch v > 0, |delta| < pi/2
+
+    Operations after CSE: 64 additions, 173 multiplications, 15 divisions, 7 function calls (sqrt 7).
+
+    Parameters
+    ----------
+    flat : array_like, shape (..., 5, 2)
+        rows F, F', ... (derivatives 0..4 of the flat output) in m, m/s, m/s^2, m/s^3, m/s^4
+    params : array_like, shape (..., 6)
+        [L, m, I, d, r, J_s] in m, kg, kg m^2, m, m, kg m^2 (kinematic, then torque-model parameters)
+
+    Returns
+    -------
+    torque : ndarray, shape (..., 2)
+        [tau_d, tau_s] in N m, N m
+    """
+    flat = np.asarray(flat, dtype=float)
+    F1_d1 = flat[..., 1, 0]
+    F2_d1 = flat[..., 1, 1]
+    F1_d2 = flat[..., 2, 0]
+    F2_d2 = flat[..., 2, 1]
+    F1_d3 = flat[..., 3, 0]
+    F2_d3 = flat[..., 3, 1]
+    F1_d4 = flat[..., 4, 0]
+    F2_d4 = flat[..., 4, 1]
+    params = np.asarray(params, dtype=float)
+    L = params[..., 0]
+    m = params[..., 1]
+    I = params[..., 2]
+    d = params[..., 3]
+    r = params[..., 4]
+    J_s = params[..., 5]
+    c0 = L**2
+    c1 = F1_d1*F2_d2
+    c2 = F1_d2*F2_d1
+    c3 = c1 - c2
+    c4 = c3**2
+    c5 = F1_d1**2
+    c6 = F2_d1**2
+    c7 = c5 + c6
+    c8 = c0/c7**3
+    c9 = c4*c8 + 1
+    c10 = c9**(3/2)
+    c11 = np.sqrt(c7)
+    c12 = F1_d1*F1_d2
+    c13 = F2_d1*F2_d2
+    c14 = c12 + c13
+    c15 = c14/c11
+    c16 = 1/np.sqrt(c9)
+    c17 = I*c16
+    c18 = J_s*c15
+    c19 = 1/c10
+    c20 = c15*c19
+    c21 = c20*m
+    c22 = d**2
+    c23 = c16*c22*m
+    c24 = 1/c9
+    c25 = c7**(-3/2)
+    c26 = L*c25
+    c27 = c24*c26
+    c28 = F2_d3*c27
+    c29 = F1_d3*c27
+    c30 = c7**(-5/2)
+    c31 = L*c30
+    c32 = 3*c31
+    c33 = c3*c32
+    c34 = -F1_d1*c33 + F2_d2*L*c25
+    c35 = c24*c34
+    c36 = -F1_d2*c26 - F2_d1*c33
+    c37 = F1_d1*c28 + F1_d2*c35 - F2_d1*c29 + F2_d2*c24*c36
+    c38 = L*c3
+    c39 = c37*c38/c7
+    c40 = L*c24
+    c41 = 3*c30*c40
+    c42 = c9**(-2)
+    c43 = L**3
+    c44 = c7**(-9/2)
+    c45 = 2*c3
+    c46 = c42*c43*c44*c45
+    c47 = F1_d1*F2_d1
+    c48 = F2_d3*c47
+    c49 = -c26
+    c50 = F2_d2*c24
+    c51 = c45*c8
+    c52 = c42*c51
+    c53 = c34*c52
+    c54 = c36*c52
+    c55 = F2_d3*c5
+    c56 = F1_d3*c41
+    c57 = c7**(-7/2)
+    c58 = 15*c38*c57
+    c59 = c12*c32 - c13*c32 + c47*c58
+    c60 = 6*c31
+    c61 = F1_d2*c24
+    c62 = 6*c0*c4/c7**4
+    c63 = c42*(F1_d1*c62 - F2_d2*c51)
+    c64 = c26*c63
+    c65 = F1_d1*F2_d3
+    c66 = F1_d3*F2_d1
+    c67 = F1_d2*c34
+    c68 = F2_d2*c36
+    c69 = c42*(F1_d2*c51 + F2_d1*c62)
+    c70 = c26*c69
+    c71 = F1_d1*F2_d4*c27 + F1_d2*(c28 - c41*c55 + c47*c56 + c50*c59 + c61*(15*L*c3*c5*c57 - c1*c60 - c33) + c63*c67 + c63*c68 + c64*c65 - c64*c66) + F1_d3*(F1_d1*c2*c41 - F1_d3*c46*c6 + c13*c54 + c2*c53 + c35 + c46*c48 + c50*(c32*c6 + c49)) - F1_d4*F2_d1*c27 + F2_d2*(-c29 - c41*c48 + c50*(c2*c60 - c33 + c58*c6) + c56*c6 + c59*c61 + c65*c70 - c66*c70 + c67*c69 + c68*c69) + F2_d3*(2*F1_d1*F1_d3*F2_d1*c3*c42*c43*c44 + F1_d2*c24*(-c32*c5 - c49) - F2_d1*c1*c41 - c1*c54 - c12*c53 + c24*c36 - c46*c55)
+    return _vec([
+        c10*r*(-I*c20 + J_s*c0*c19*c25*c3*c71 + J_s*c16*c39 + c0*c21 + c15*c17 + c15*c23 + c16*c18 + c17*c39 - c18*c19 - c21*c22 + c23*c39)/c0,
+        J_s*c9*(c11*c37 + c14*c3*c40/c7**2 + c40*c71)/L,
     ])

@@ -13,7 +13,7 @@ def _diffdrive_dynamics():
     """Build the CasADi Function ``diffdrive_dynamics``: State derivative x' = f(x, u).
 
     Dissertation eqs 9 and 37 for this platform (q' = S(q) nu, integrated quasi-velocities). Formula:
-    (G39) in generated/EQUATIONS.md. Same inputs (and units) and named quantities as
+    (G45) in generated/EQUATIONS.md. Same inputs (and units) and named quantities as
     numpy_model.diffdrive_dynamics; operations after CSE: 0 additions, 2 multiplications, 0 divisions, 2
     function calls (cos 1, sin 1).
     """
@@ -41,7 +41,7 @@ def _diffdrive_dynamics():
 def _diffdrive_flat_to_state():
     """Build the CasADi Function ``diffdrive_flat_to_state``: State from the flat jet F..F^(K).
 
-    Dissertation eq 39 for this platform (stated, proved). Formula: (G40) in generated/EQUATIONS.md.
+    Dissertation eq 39 for this platform (stated, proved). Formula: (G46) in generated/EQUATIONS.md.
     Same inputs (and units) and named quantities as numpy_model.diffdrive_flat_to_state; operations
     after CSE: 1 additions, 2 multiplications, 0 divisions, 2 function calls (atan2 1, sqrt 1).
     """
@@ -68,7 +68,7 @@ def _diffdrive_flat_to_state():
 def _diffdrive_flat_to_input():
     """Build the CasADi Function ``diffdrive_flat_to_input``: Inputs from the flat jet F..F^(K).
 
-    Dissertation eq 39 for this platform (stated, proved). Formula: (G41) in generated/EQUATIONS.md.
+    Dissertation eq 39 for this platform (stated, proved). Formula: (G47) in generated/EQUATIONS.md.
     Same inputs (and units) and named quantities as numpy_model.diffdrive_flat_to_input; operations
     after CSE: 3 additions, 6 multiplications, 2 divisions, 1 function calls (sqrt 1).
     """
@@ -94,7 +94,7 @@ def _diffdrive_flat_to_input():
 def _diffdrive_state_to_flat():
     """Build the CasADi Function ``diffdrive_state_to_flat``: Flat output F from the state.
 
-    Dissertation eq 35 for this platform. Formula: (G42) in generated/EQUATIONS.md. Same inputs (and
+    Dissertation eq 35 for this platform. Formula: (G48) in generated/EQUATIONS.md. Same inputs (and
     units) and named quantities as numpy_model.diffdrive_state_to_flat; operations after CSE: 0
     additions, 0 multiplications, 0 divisions, 0 function calls.
     """
@@ -117,7 +117,7 @@ def _diffdrive_state_to_flat():
 def _diffdrive_state_to_jet():
     """Build the CasADi Function ``diffdrive_state_to_jet``: Flat output derivatives F..F^(1) from the tracking state.
 
-    Dissertation eq 40 for this platform (derived). Formula: (G43) in generated/EQUATIONS.md. Same
+    Dissertation eq 40 for this platform (derived). Formula: (G49) in generated/EQUATIONS.md. Same
     inputs (and units) and named quantities as numpy_model.diffdrive_state_to_jet; operations after CSE:
     0 additions, 2 multiplications, 0 divisions, 2 function calls (cos 1, sin 1).
     """
@@ -142,7 +142,7 @@ def _diffdrive_state_to_jet():
 def _diffdrive_decouple():
     """Build the CasADi Function ``diffdrive_decouple``: Tracking inputs that realise F^(2) = w (1/speed regularised with epsilon).
 
-    Dissertation eq 38 inverted, for eqs 51-52 (derived). Formula: (G44) in generated/EQUATIONS.md. Same
+    Dissertation eq 38 inverted, for eqs 51-52 (derived). Formula: (G50) in generated/EQUATIONS.md. Same
     inputs (and units) and named quantities as numpy_model.diffdrive_decouple; operations after CSE: 3
     additions, 10 multiplications, 1 divisions, 2 function calls (cos 1, sin 1).
     """
@@ -173,7 +173,7 @@ def _diffdrive_decouple():
 def _diffdrive_tracking_dynamics():
     """Build the CasADi Function ``diffdrive_tracking_dynamics``: Derivative of the tracking state (state and extension).
 
-    Dissertation eq 37 with the dynamic extension. Formula: (G45) in generated/EQUATIONS.md. Same inputs
+    Dissertation eq 37 with the dynamic extension. Formula: (G51) in generated/EQUATIONS.md. Same inputs
     (and units) and named quantities as numpy_model.diffdrive_tracking_dynamics; operations after CSE: 0
     additions, 2 multiplications, 0 divisions, 2 function calls (cos 1, sin 1).
     """
@@ -201,7 +201,7 @@ def _diffdrive_tracking_dynamics():
 def _diffdrive_plant_input():
     """Build the CasADi Function ``diffdrive_plant_input``: Model inputs from the tracking state and the tracking inputs.
 
-    Dissertation the dynamic extension's output map. Formula: (G46) in generated/EQUATIONS.md. Same
+    Dissertation the dynamic extension's output map. Formula: (G52) in generated/EQUATIONS.md. Same
     inputs (and units) and named quantities as numpy_model.diffdrive_plant_input; operations after CSE:
     0 additions, 0 multiplications, 0 divisions, 0 function calls.
     """
@@ -225,7 +225,7 @@ def _diffdrive_plant_input():
 def _diffdrive_flat_to_tracking_state():
     """Build the CasADi Function ``diffdrive_flat_to_tracking_state``: Tracking state from the flat jet F..F^(1).
 
-    Dissertation eq 39 for the tracking state (stated, proved). Formula: (G47) in
+    Dissertation eq 39 for the tracking state (stated, proved). Formula: (G53) in
     generated/EQUATIONS.md. Same inputs (and units) and named quantities as
     numpy_model.diffdrive_flat_to_tracking_state; operations after CSE: 1 additions, 2 multiplications,
     0 divisions, 2 function calls (atan2 1, sqrt 1).
@@ -250,6 +250,205 @@ def _diffdrive_flat_to_tracking_state():
     )
 
 
+def _diffdrive_torque_dynamics():
+    """Build the CasADi Function ``diffdrive_torque_dynamics``: Torque-level model x' = f(x, tau).
+
+    Dissertation eqs 20-24 for this platform (Euler-Lagrange, eq 12, projected on S(q), eqs 14-19;
+    derived). Formula: (G54) in generated/EQUATIONS.md. Same inputs (and units) and named quantities as
+    numpy_model.diffdrive_torque_dynamics; operations after CSE: 5 additions, 14 multiplications, 3
+    divisions, 2 function calls (cos 1, sin 1).
+    """
+    state = ca.SX.sym("state", 5)
+    torque = ca.SX.sym("torque", 2)
+    params = ca.SX.sym("params", 5)
+    theta = state[2]
+    v = state[3]
+    omega = state[4]
+    tau_r = torque[0]
+    tau_l = torque[1]
+    m = params[0]
+    I = params[1]
+    b = params[2]
+    d = params[3]
+    r = params[4]
+    c0 = 1/r
+    c1 = d*m*r
+    return ca.Function(
+        "diffdrive_torque_dynamics",
+        [state, torque, params],
+        [ca.vertcat(
+            v*ca.cos(theta),
+            v*ca.sin(theta),
+            omega,
+            c0*(c1*omega**2 + tau_l + tau_r)/m,
+            c0*(-b*tau_l + b*tau_r - c1*omega*v)/(I + d**2*m),
+        )],
+        ["state", "torque", "params"],
+        ["state_dot"],
+    )
+
+
+def _diffdrive_inverse_dynamics():
+    """Build the CasADi Function ``diffdrive_inverse_dynamics``: Torques that give the quasi-velocity rates nu'.
+
+    Dissertation eq 19 solved for tau (derived). Formula: (G55) in generated/EQUATIONS.md. Same inputs
+    (and units) and named quantities as numpy_model.diffdrive_inverse_dynamics; operations after CSE: 5
+    additions, 13 multiplications, 1 divisions, 0 function calls.
+    """
+    state = ca.SX.sym("state", 5)
+    rates = ca.SX.sym("rates", 2)
+    params = ca.SX.sym("params", 5)
+    v = state[3]
+    omega = state[4]
+    v_dot = rates[0]
+    omega_dot = rates[1]
+    m = params[0]
+    I = params[1]
+    b = params[2]
+    d = params[3]
+    r = params[4]
+    c0 = b*m*(d*omega**2 - v_dot)
+    c1 = d*m*omega*v + omega_dot*(I + d**2*m)
+    c2 = (1/2)*r/b
+    return ca.Function(
+        "diffdrive_inverse_dynamics",
+        [state, rates, params],
+        [ca.vertcat(
+            c2*(-c0 + c1),
+            c2*(-c0 - c1),
+        )],
+        ["state", "rates", "params"],
+        ["torque"],
+    )
+
+
+def _diffdrive_constraint_forces():
+    """Build the CasADi Function ``diffdrive_constraint_forces``: Constraint forces lambda of eq 12 along a motion (state and nu').
+
+    Dissertation eq 12 on the admissible motion (derived). Formula: (G56) in generated/EQUATIONS.md.
+    Same inputs (and units) and named quantities as numpy_model.diffdrive_constraint_forces; operations
+    after CSE: 1 additions, 3 multiplications, 0 divisions, 0 function calls.
+    """
+    state = ca.SX.sym("state", 5)
+    rates = ca.SX.sym("rates", 2)
+    params = ca.SX.sym("params", 5)
+    v = state[3]
+    omega = state[4]
+    omega_dot = rates[1]
+    m = params[0]
+    d = params[3]
+    return ca.Function(
+        "diffdrive_constraint_forces",
+        [state, rates, params],
+        [ca.vertcat(
+            m*(d*omega_dot + omega*v),
+        )],
+        ["state", "rates", "params"],
+        ["lambda"],
+    )
+
+
+def _diffdrive_kinetic_energy():
+    """Build the CasADi Function ``diffdrive_kinetic_energy``: Kinetic energy T on the admissible motion.
+
+    Dissertation the spec's kinetic energy with q' = S(q) nu (eq 16). Formula: (G57) in
+    generated/EQUATIONS.md. Same inputs (and units) and named quantities as
+    numpy_model.diffdrive_kinetic_energy; operations after CSE: 2 additions, 9 multiplications, 0
+    divisions, 0 function calls.
+    """
+    state = ca.SX.sym("state", 5)
+    params = ca.SX.sym("params", 5)
+    v = state[3]
+    omega = state[4]
+    m = params[0]
+    I = params[1]
+    d = params[3]
+    c0 = (1/2)*omega**2
+    return ca.Function(
+        "diffdrive_kinetic_energy",
+        [state, params],
+        [ca.vertcat(
+            I*c0 + c0*d**2*m + (1/2)*m*v**2,
+        )],
+        ["state", "params"],
+        ["energy"],
+    )
+
+
+def _diffdrive_flat_to_torque_state():
+    """Build the CasADi Function ``diffdrive_flat_to_torque_state``: Torque-model state from the flat jet F..F^(3).
+
+    Dissertation eq 39 for the torque model (from the proved parametrisation). Formula: (G58) in
+    generated/EQUATIONS.md. Same inputs (and units) and named quantities as
+    numpy_model.diffdrive_flat_to_torque_state; operations after CSE: 2 additions, 4 multiplications, 1
+    divisions, 2 function calls (atan2 1, sqrt 1).
+    """
+    flat = ca.SX.sym("flat", 4, 2)
+    params = ca.SX.sym("params", 5)
+    F1 = flat[0, 0]
+    F2 = flat[0, 1]
+    F1_d1 = flat[1, 0]
+    F2_d1 = flat[1, 1]
+    F1_d2 = flat[2, 0]
+    F2_d2 = flat[2, 1]
+    c0 = F1_d1**2 + F2_d1**2
+    return ca.Function(
+        "diffdrive_flat_to_torque_state",
+        [flat, params],
+        [ca.vertcat(
+            F1,
+            F2,
+            ca.atan2(F2_d1, F1_d1),
+            ca.sqrt(c0),
+            (F1_d1*F2_d2 - F1_d2*F2_d1)/c0,
+        )],
+        ["flat", "params"],
+        ["state"],
+    )
+
+
+def _diffdrive_flat_to_torque():
+    """Build the CasADi Function ``diffdrive_flat_to_torque``: Torques from the flat jet F..F^(3).
+
+    Dissertation eq 19 on the flat parametrisation (derived, proved). Formula: (G59) in
+    generated/EQUATIONS.md. Same inputs (and units) and named quantities as
+    numpy_model.diffdrive_flat_to_torque; operations after CSE: 13 additions, 34 multiplications, 4
+    divisions, 1 function calls (sqrt 1).
+    """
+    flat = ca.SX.sym("flat", 4, 2)
+    params = ca.SX.sym("params", 5)
+    F1_d1 = flat[1, 0]
+    F2_d1 = flat[1, 1]
+    F1_d2 = flat[2, 0]
+    F2_d2 = flat[2, 1]
+    F1_d3 = flat[3, 0]
+    F2_d3 = flat[3, 1]
+    m = params[0]
+    I = params[1]
+    b = params[2]
+    d = params[3]
+    r = params[4]
+    c0 = F1_d1**2 + F2_d1**2
+    c1 = 1/ca.sqrt(c0)
+    c2 = c0**(-2)
+    c3 = F1_d1*F2_d2 - F1_d2*F2_d1
+    c4 = b*m*(-c1*(F1_d1*F1_d2 + F2_d1*F2_d2) + c2*c3**2*d)
+    c5 = 1/c0
+    c6 = 2*c2*c3
+    c7 = c1*c3*d*m + (I + d**2*m)*(F1_d1*F2_d3*c5 + F1_d2*(-F1_d1*c6 + F2_d2*c5) - F1_d3*F2_d1*c5 + F2_d2*(-F1_d2*c5 - F2_d1*c6))
+    c8 = (1/2)*r/b
+    return ca.Function(
+        "diffdrive_flat_to_torque",
+        [flat, params],
+        [ca.vertcat(
+            c8*(-c4 + c7),
+            c8*(-c4 - c7),
+        )],
+        ["flat", "params"],
+        ["torque"],
+    )
+
+
 _BUILDERS = {
     "diffdrive_dynamics": _diffdrive_dynamics,
     "diffdrive_flat_to_state": _diffdrive_flat_to_state,
@@ -260,6 +459,12 @@ _BUILDERS = {
     "diffdrive_tracking_dynamics": _diffdrive_tracking_dynamics,
     "diffdrive_plant_input": _diffdrive_plant_input,
     "diffdrive_flat_to_tracking_state": _diffdrive_flat_to_tracking_state,
+    "diffdrive_torque_dynamics": _diffdrive_torque_dynamics,
+    "diffdrive_inverse_dynamics": _diffdrive_inverse_dynamics,
+    "diffdrive_constraint_forces": _diffdrive_constraint_forces,
+    "diffdrive_kinetic_energy": _diffdrive_kinetic_energy,
+    "diffdrive_flat_to_torque_state": _diffdrive_flat_to_torque_state,
+    "diffdrive_flat_to_torque": _diffdrive_flat_to_torque,
 }
 
 

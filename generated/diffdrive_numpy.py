@@ -20,7 +20,7 @@ def _rows(rows):
     return flat.reshape(flat.shape[:-1] + (len(rows), len(rows[0])))
 
 
-__all__ = ["MODEL", "diffdrive_dynamics", "diffdrive_flat_to_state", "diffdrive_flat_to_input", "diffdrive_state_to_flat", "diffdrive_state_to_jet", "diffdrive_decouple", "diffdrive_tracking_dynamics", "diffdrive_plant_input", "diffdrive_flat_to_tracking_state"]
+__all__ = ["MODEL", "diffdrive_dynamics", "diffdrive_flat_to_state", "diffdrive_flat_to_input", "diffdrive_state_to_flat", "diffdrive_state_to_jet", "diffdrive_decouple", "diffdrive_tracking_dynamics", "diffdrive_plant_input", "diffdrive_flat_to_tracking_state", "diffdrive_torque_dynamics", "diffdrive_inverse_dynamics", "diffdrive_constraint_forces", "diffdrive_kinetic_energy", "diffdrive_flat_to_torque_state", "diffdrive_flat_to_torque"]
 
 MODEL = {
     "default_params": {},
@@ -45,7 +45,13 @@ MODEL = {
         "diffdrive_decouple",
         "diffdrive_tracking_dynamics",
         "diffdrive_plant_input",
-        "diffdrive_flat_to_tracking_state"
+        "diffdrive_flat_to_tracking_state",
+        "diffdrive_torque_dynamics",
+        "diffdrive_inverse_dynamics",
+        "diffdrive_constraint_forces",
+        "diffdrive_kinetic_energy",
+        "diffdrive_flat_to_torque_state",
+        "diffdrive_flat_to_torque"
     ],
     "name": "diffdrive",
     "param_names": [],
@@ -70,6 +76,50 @@ MODEL = {
         "v"
     ],
     "title": "Differential-drive robot (the dissertation's), extended kinematic model",
+    "torque": {
+        "default_params": {
+            "I": 0.4136,
+            "b": 0.1,
+            "d": 0.04,
+            "m": 11.0,
+            "r": 0.025
+        },
+        "flat_order": 3,
+        "param_names": [
+            "m",
+            "I",
+            "b",
+            "d",
+            "r"
+        ],
+        "param_units": {
+            "I": "kg m^2",
+            "b": "m",
+            "d": "m",
+            "m": "kg",
+            "r": "m"
+        },
+        "proved": [
+            "energy balance d/dt T - tau . E_bar^T nu (constraint forces do no work, eq 10)",
+            "inverse dynamics f(x, tau(x, nu'))_nu - nu' (eq 19)",
+            "torque model on the flat jet d/dt x(F) - f(x(F), tau(F)) (eq 34): the kinematic residuals above and the inverse-dynamics identity under substitution"
+        ],
+        "rate_names": [
+            "v_dot",
+            "omega_dot"
+        ],
+        "state_names": [
+            "x",
+            "y",
+            "theta",
+            "v",
+            "omega"
+        ],
+        "torque_names": [
+            "tau_r",
+            "tau_l"
+        ]
+    },
     "tracking_input_names": [
         "u_bar",
         "omega"
@@ -82,6 +132,8 @@ MODEL = {
     ],
     "units": {
         "omega": "rad/s",
+        "tau_l": "N m",
+        "tau_r": "N m",
         "theta": "rad",
         "u_bar": "m/s^2",
         "v": "m/s",
@@ -94,7 +146,7 @@ MODEL = {
 def diffdrive_dynamics(state, inputs, params):
     """State derivative x' = f(x, u).
 
-    Dissertation eqs 9 and 37 for this platform (q' = S(q) nu, integrated quasi-velocities). Formula: (G39) in generated/EQUATIONS.md.
+    Dissertation eqs 9 and 37 for this platform (q' = S(q) nu, integrated quasi-velocities). Formula: (G45) in generated/EQUATIONS.md.
 
     Operations after CSE: 0 additions, 2 multiplications, 0 divisions, 2 function calls (cos 1, sin 1).
 
@@ -129,7 +181,7 @@ def diffdrive_dynamics(state, inputs, params):
 def diffdrive_flat_to_state(flat, params):
     """State from the flat jet F..F^(K).
 
-    Dissertation eq 39 for this platform (stated, proved). Formula: (G40) in generated/EQUATIONS.md.
+    Dissertation eq 39 for this platform (stated, proved). Formula: (G46) in generated/EQUATIONS.md.
 
     forward branch: speed > 0; proved by the derivation (eq 34).
 
@@ -163,7 +215,7 @@ def diffdrive_flat_to_state(flat, params):
 def diffdrive_flat_to_input(flat, params):
     """Inputs from the flat jet F..F^(K).
 
-    Dissertation eq 39 for this platform (stated, proved). Formula: (G41) in generated/EQUATIONS.md.
+    Dissertation eq 39 for this platform (stated, proved). Formula: (G47) in generated/EQUATIONS.md.
 
     forward branch: speed > 0; proved by the derivation (eq 34).
 
@@ -196,7 +248,7 @@ def diffdrive_flat_to_input(flat, params):
 def diffdrive_state_to_flat(state, params):
     """Flat output F from the state.
 
-    Dissertation eq 35 for this platform. Formula: (G42) in generated/EQUATIONS.md.
+    Dissertation eq 35 for this platform. Formula: (G48) in generated/EQUATIONS.md.
 
     Operations after CSE: 0 additions, 0 multiplications, 0 divisions, 0 function calls.
 
@@ -224,7 +276,7 @@ def diffdrive_state_to_flat(state, params):
 def diffdrive_state_to_jet(tracking_state, params):
     """Flat output derivatives F..F^(1) from the tracking state.
 
-    Dissertation eq 40 for this platform (derived). Formula: (G43) in generated/EQUATIONS.md.
+    Dissertation eq 40 for this platform (derived). Formula: (G49) in generated/EQUATIONS.md.
 
     Operations after CSE: 0 additions, 2 multiplications, 0 divisions, 2 function calls (cos 1, sin 1).
 
@@ -254,7 +306,7 @@ def diffdrive_state_to_jet(tracking_state, params):
 def diffdrive_decouple(tracking_state, w, epsilon, params):
     """Tracking inputs that realise F^(2) = w (1/speed regularised with epsilon).
 
-    Dissertation eq 38 inverted, for eqs 51-52 (derived). Formula: (G44) in generated/EQUATIONS.md.
+    Dissertation eq 38 inverted, for eqs 51-52 (derived). Formula: (G50) in generated/EQUATIONS.md.
 
     Exact for epsilon = 0 (singular where the speed is zero).
 
@@ -296,7 +348,7 @@ def diffdrive_decouple(tracking_state, w, epsilon, params):
 def diffdrive_tracking_dynamics(tracking_state, tracking_inputs, params):
     """Derivative of the tracking state (state and extension).
 
-    Dissertation eq 37 with the dynamic extension. Formula: (G45) in generated/EQUATIONS.md.
+    Dissertation eq 37 with the dynamic extension. Formula: (G51) in generated/EQUATIONS.md.
 
     Operations after CSE: 0 additions, 2 multiplications, 0 divisions, 2 function calls (cos 1, sin 1).
 
@@ -331,7 +383,7 @@ def diffdrive_tracking_dynamics(tracking_state, tracking_inputs, params):
 def diffdrive_plant_input(tracking_state, tracking_inputs, params):
     """Model inputs from the tracking state and the tracking inputs.
 
-    Dissertation the dynamic extension's output map. Formula: (G46) in generated/EQUATIONS.md.
+    Dissertation the dynamic extension's output map. Formula: (G52) in generated/EQUATIONS.md.
 
     Operations after CSE: 0 additions, 0 multiplications, 0 divisions, 0 function calls.
 
@@ -361,7 +413,7 @@ def diffdrive_plant_input(tracking_state, tracking_inputs, params):
 def diffdrive_flat_to_tracking_state(flat, params):
     """Tracking state from the flat jet F..F^(1).
 
-    Dissertation eq 39 for the tracking state (stated, proved). Formula: (G47) in generated/EQUATIONS.md.
+    Dissertation eq 39 for the tracking state (stated, proved). Formula: (G53) in generated/EQUATIONS.md.
 
     forward branch: speed > 0
 
@@ -389,4 +441,246 @@ def diffdrive_flat_to_tracking_state(flat, params):
         F2,
         np.arctan2(F2_d1, F1_d1),
         np.sqrt(F1_d1**2 + F2_d1**2),
+    ])
+
+
+def diffdrive_torque_dynamics(state, torque, params):
+    """Torque-level model x' = f(x, tau).
+
+    Dissertation eqs 20-24 for this platform (Euler-Lagrange, eq 12, projected on S(q), eqs 14-19; derived). Formula: (G54) in generated/EQUATIONS.md.
+
+    Operations after CSE: 5 additions, 14 multiplications, 3 divisions, 2 function calls (cos 1, sin 1).
+
+    Parameters
+    ----------
+    state : array_like, shape (..., 5)
+        [x, y, theta, v, omega] in m, m, rad, m/s, rad/s
+    torque : array_like, shape (..., 2)
+        [tau_r, tau_l] in N m, N m
+    params : array_like, shape (..., 5)
+        [m, I, b, d, r] in kg, kg m^2, m, m, m (kinematic, then torque-model parameters)
+
+    Returns
+    -------
+    state_dot : ndarray, shape (..., 5)
+        d/dt [x, y, theta, v, omega] in m, m, rad, m/s, rad/s/s
+    """
+    state = np.asarray(state, dtype=float)
+    theta = state[..., 2]
+    v = state[..., 3]
+    omega = state[..., 4]
+    torque = np.asarray(torque, dtype=float)
+    tau_r = torque[..., 0]
+    tau_l = torque[..., 1]
+    params = np.asarray(params, dtype=float)
+    m = params[..., 0]
+    I = params[..., 1]
+    b = params[..., 2]
+    d = params[..., 3]
+    r = params[..., 4]
+    c0 = 1/r
+    c1 = d*m*r
+    return _vec([
+        v*np.cos(theta),
+        v*np.sin(theta),
+        omega,
+        c0*(c1*omega**2 + tau_l + tau_r)/m,
+        c0*(-b*tau_l + b*tau_r - c1*omega*v)/(I + d**2*m),
+    ])
+
+
+def diffdrive_inverse_dynamics(state, rates, params):
+    """Torques that give the quasi-velocity rates nu'.
+
+    Dissertation eq 19 solved for tau (derived). Formula: (G55) in generated/EQUATIONS.md.
+
+    Operations after CSE: 5 additions, 13 multiplications, 1 divisions, 0 function calls.
+
+    Parameters
+    ----------
+    state : array_like, shape (..., 5)
+        [x, y, theta, v, omega] in m, m, rad, m/s, rad/s
+    rates : array_like, shape (..., 2)
+        [v_dot, omega_dot] in m/s^2, rad/s^2
+    params : array_like, shape (..., 5)
+        [m, I, b, d, r] in kg, kg m^2, m, m, m (kinematic, then torque-model parameters)
+
+    Returns
+    -------
+    torque : ndarray, shape (..., 2)
+        [tau_r, tau_l] in N m, N m
+    """
+    state = np.asarray(state, dtype=float)
+    v = state[..., 3]
+    omega = state[..., 4]
+    rates = np.asarray(rates, dtype=float)
+    v_dot = rates[..., 0]
+    omega_dot = rates[..., 1]
+    params = np.asarray(params, dtype=float)
+    m = params[..., 0]
+    I = params[..., 1]
+    b = params[..., 2]
+    d = params[..., 3]
+    r = params[..., 4]
+    c0 = b*m*(d*omega**2 - v_dot)
+    c1 = d*m*omega*v + omega_dot*(I + d**2*m)
+    c2 = (1/2)*r/b
+    return _vec([
+        c2*(-c0 + c1),
+        c2*(-c0 - c1),
+    ])
+
+
+def diffdrive_constraint_forces(state, rates, params):
+    """Constraint forces lambda of eq 12 along a motion (state and nu').
+
+    Dissertation eq 12 on the admissible motion (derived). Formula: (G56) in generated/EQUATIONS.md.
+
+    The lateral force each no-slip constraint carries (compare with a friction limit).
+
+    Operations after CSE: 1 additions, 3 multiplications, 0 divisions, 0 function calls.
+
+    Parameters
+    ----------
+    state : array_like, shape (..., 5)
+        [x, y, theta, v, omega] in m, m, rad, m/s, rad/s
+    rates : array_like, shape (..., 2)
+        [v_dot, omega_dot] in m/s^2, rad/s^2
+    params : array_like, shape (..., 5)
+        [m, I, b, d, r] in kg, kg m^2, m, m, m (kinematic, then torque-model parameters)
+
+    Returns
+    -------
+    lambda : ndarray, shape (..., 1)
+        [lambda_1..lambda_1] in N (one per constraint row)
+    """
+    state = np.asarray(state, dtype=float)
+    v = state[..., 3]
+    omega = state[..., 4]
+    rates = np.asarray(rates, dtype=float)
+    omega_dot = rates[..., 1]
+    params = np.asarray(params, dtype=float)
+    m = params[..., 0]
+    d = params[..., 3]
+    return _vec([
+        m*(d*omega_dot + omega*v),
+    ])
+
+
+def diffdrive_kinetic_energy(state, params):
+    """Kinetic energy T on the admissible motion.
+
+    Dissertation the spec's kinetic energy with q' = S(q) nu (eq 16). Formula: (G57) in generated/EQUATIONS.md.
+
+    Operations after CSE: 2 additions, 9 multiplications, 0 divisions, 0 function calls.
+
+    Parameters
+    ----------
+    state : array_like, shape (..., 5)
+        [x, y, theta, v, omega] in m, m, rad, m/s, rad/s
+    params : array_like, shape (..., 5)
+        [m, I, b, d, r] in kg, kg m^2, m, m, m (kinematic, then torque-model parameters)
+
+    Returns
+    -------
+    energy : ndarray, shape (..., 1)
+        [T] in J
+    """
+    state = np.asarray(state, dtype=float)
+    v = state[..., 3]
+    omega = state[..., 4]
+    params = np.asarray(params, dtype=float)
+    m = params[..., 0]
+    I = params[..., 1]
+    d = params[..., 3]
+    c0 = (1/2)*omega**2
+    return _vec([
+        I*c0 + c0*d**2*m + (1/2)*m*v**2,
+    ])
+
+
+def diffdrive_flat_to_torque_state(flat, params):
+    """Torque-model state from the flat jet F..F^(3).
+
+    Dissertation eq 39 for the torque model (from the proved parametrisation). Formula: (G58) in generated/EQUATIONS.md.
+
+    forward branch: speed > 0
+
+    Operations after CSE: 2 additions, 4 multiplications, 1 divisions, 2 function calls (atan2 1, sqrt 1).
+
+    Parameters
+    ----------
+    flat : array_like, shape (..., 4, 2)
+        rows F, F', ... (derivatives 0..3 of the flat output) in m, m/s, m/s^2, m/s^3
+    params : array_like, shape (..., 5)
+        [m, I, b, d, r] in kg, kg m^2, m, m, m (kinematic, then torque-model parameters)
+
+    Returns
+    -------
+    state : ndarray, shape (..., 5)
+        [x, y, theta, v, omega] in m, m, rad, m/s, rad/s
+    """
+    flat = np.asarray(flat, dtype=float)
+    F1 = flat[..., 0, 0]
+    F2 = flat[..., 0, 1]
+    F1_d1 = flat[..., 1, 0]
+    F2_d1 = flat[..., 1, 1]
+    F1_d2 = flat[..., 2, 0]
+    F2_d2 = flat[..., 2, 1]
+    c0 = F1_d1**2 + F2_d1**2
+    return _vec([
+        F1,
+        F2,
+        np.arctan2(F2_d1, F1_d1),
+        np.sqrt(c0),
+        (F1_d1*F2_d2 - F1_d2*F2_d1)/c0,
+    ])
+
+
+def diffdrive_flat_to_torque(flat, params):
+    """Torques from the flat jet F..F^(3).
+
+    Dissertation eq 19 on the flat parametrisation (derived, proved). Formula: (G59) in generated/EQUATIONS.md.
+
+    forward branch: speed > 0
+
+    Operations after CSE: 13 additions, 34 multiplications, 4 divisions, 1 function calls (sqrt 1).
+
+    Parameters
+    ----------
+    flat : array_like, shape (..., 4, 2)
+        rows F, F', ... (derivatives 0..3 of the flat output) in m, m/s, m/s^2, m/s^3
+    params : array_like, shape (..., 5)
+        [m, I, b, d, r] in kg, kg m^2, m, m, m (kinematic, then torque-model parameters)
+
+    Returns
+    -------
+    torque : ndarray, shape (..., 2)
+        [tau_r, tau_l] in N m, N m
+    """
+    flat = np.asarray(flat, dtype=float)
+    F1_d1 = flat[..., 1, 0]
+    F2_d1 = flat[..., 1, 1]
+    F1_d2 = flat[..., 2, 0]
+    F2_d2 = flat[..., 2, 1]
+    F1_d3 = flat[..., 3, 0]
+    F2_d3 = flat[..., 3, 1]
+    params = np.asarray(params, dtype=float)
+    m = params[..., 0]
+    I = params[..., 1]
+    b = params[..., 2]
+    d = params[..., 3]
+    r = params[..., 4]
+    c0 = F1_d1**2 + F2_d1**2
+    c1 = 1/np.sqrt(c0)
+    c2 = c0**(-2)
+    c3 = F1_d1*F2_d2 - F1_d2*F2_d1
+    c4 = b*m*(-c1*(F1_d1*F1_d2 + F2_d1*F2_d2) + c2*c3**2*d)
+    c5 = 1/c0
+    c6 = 2*c2*c3
+    c7 = c1*c3*d*m + (I + d**2*m)*(F1_d1*F2_d3*c5 + F1_d2*(-F1_d1*c6 + F2_d2*c5) - F1_d3*F2_d1*c5 + F2_d2*(-F1_d2*c5 - F2_d1*c6))
+    c8 = (1/2)*r/b
+    return _vec([
+        c8*(-c4 + c7),
+        c8*(-c4 - c7),
     ])

@@ -13,7 +13,7 @@ def _trailer_dynamics():
     """Build the CasADi Function ``trailer_dynamics``: State derivative x' = f(x, u).
 
     Dissertation eqs 9 and 37 for this platform (q' = S(q) nu, integrated quasi-velocities). Formula:
-    (G48) in generated/EQUATIONS.md. Same inputs (and units) and named quantities as
+    (G60) in generated/EQUATIONS.md. Same inputs (and units) and named quantities as
     numpy_model.trailer_dynamics; operations after CSE: 1 additions, 7 multiplications, 1 divisions, 4
     function calls (cos 2, sin 2).
     """
@@ -45,7 +45,7 @@ def _trailer_dynamics():
 def _trailer_flat_to_state():
     """Build the CasADi Function ``trailer_flat_to_state``: State from the flat jet F..F^(K).
 
-    Dissertation eq 39 for this platform (stated, proved). Formula: (G49) in generated/EQUATIONS.md.
+    Dissertation eq 39 for this platform (stated, proved). Formula: (G61) in generated/EQUATIONS.md.
     Same inputs (and units) and named quantities as numpy_model.trailer_flat_to_state; operations after
     CSE: 2 additions, 6 multiplications, 1 divisions, 3 function calls (atan 1, atan2 1, sqrt 1).
     """
@@ -75,7 +75,7 @@ def _trailer_flat_to_state():
 def _trailer_flat_to_input():
     """Build the CasADi Function ``trailer_flat_to_input``: Inputs from the flat jet F..F^(K).
 
-    Dissertation eq 39 for this platform (stated, proved). Formula: (G50) in generated/EQUATIONS.md.
+    Dissertation eq 39 for this platform (stated, proved). Formula: (G62) in generated/EQUATIONS.md.
     Same inputs (and units) and named quantities as numpy_model.trailer_flat_to_input; operations after
     CSE: 10 additions, 32 multiplications, 5 divisions, 4 function calls (sqrt 4).
     """
@@ -112,7 +112,7 @@ def _trailer_flat_to_input():
 def _trailer_state_to_flat():
     """Build the CasADi Function ``trailer_state_to_flat``: Flat output F from the state.
 
-    Dissertation eq 35 for this platform. Formula: (G51) in generated/EQUATIONS.md. Same inputs (and
+    Dissertation eq 35 for this platform. Formula: (G63) in generated/EQUATIONS.md. Same inputs (and
     units) and named quantities as numpy_model.trailer_state_to_flat; operations after CSE: 0 additions,
     0 multiplications, 0 divisions, 0 function calls.
     """
@@ -135,7 +135,7 @@ def _trailer_state_to_flat():
 def _trailer_state_to_jet():
     """Build the CasADi Function ``trailer_state_to_jet``: Flat output derivatives F..F^(2) from the tracking state.
 
-    Dissertation eq 40 for this platform (derived). Formula: (G52) in generated/EQUATIONS.md. Same
+    Dissertation eq 40 for this platform (derived). Formula: (G64) in generated/EQUATIONS.md. Same
     inputs (and units) and named quantities as numpy_model.trailer_state_to_jet; operations after CSE: 2
     additions, 13 multiplications, 1 divisions, 4 function calls (cos 2, sin 2).
     """
@@ -170,7 +170,7 @@ def _trailer_state_to_jet():
 def _trailer_decouple():
     """Build the CasADi Function ``trailer_decouple``: Tracking inputs that realise F^(3) = w (1/speed regularised with epsilon).
 
-    Dissertation eq 38 inverted, for eqs 51-52 (derived). Formula: (G53) in generated/EQUATIONS.md. Same
+    Dissertation eq 38 inverted, for eqs 51-52 (derived). Formula: (G65) in generated/EQUATIONS.md. Same
     inputs (and units) and named quantities as numpy_model.trailer_decouple; operations after CSE: 5
     additions, 25 multiplications, 3 divisions, 4 function calls (cos 2, sin 1, tan 1).
     """
@@ -208,7 +208,7 @@ def _trailer_decouple():
 def _trailer_tracking_dynamics():
     """Build the CasADi Function ``trailer_tracking_dynamics``: Derivative of the tracking state (state and extension).
 
-    Dissertation eq 37 with the dynamic extension. Formula: (G54) in generated/EQUATIONS.md. Same inputs
+    Dissertation eq 37 with the dynamic extension. Formula: (G66) in generated/EQUATIONS.md. Same inputs
     (and units) and named quantities as numpy_model.trailer_tracking_dynamics; operations after CSE: 2
     additions, 10 multiplications, 1 divisions, 5 function calls (cos 2, sin 2, tan 1).
     """
@@ -244,7 +244,7 @@ def _trailer_tracking_dynamics():
 def _trailer_plant_input():
     """Build the CasADi Function ``trailer_plant_input``: Model inputs from the tracking state and the tracking inputs.
 
-    Dissertation the dynamic extension's output map. Formula: (G55) in generated/EQUATIONS.md. Same
+    Dissertation the dynamic extension's output map. Formula: (G67) in generated/EQUATIONS.md. Same
     inputs (and units) and named quantities as numpy_model.trailer_plant_input; operations after CSE: 1
     additions, 1 multiplications, 2 divisions, 2 function calls (cos 1, tan 1).
     """
@@ -270,7 +270,7 @@ def _trailer_plant_input():
 def _trailer_flat_to_tracking_state():
     """Build the CasADi Function ``trailer_flat_to_tracking_state``: Tracking state from the flat jet F..F^(2).
 
-    Dissertation eq 39 for the tracking state (stated, proved). Formula: (G56) in
+    Dissertation eq 39 for the tracking state (stated, proved). Formula: (G68) in
     generated/EQUATIONS.md. Same inputs (and units) and named quantities as
     numpy_model.trailer_flat_to_tracking_state; operations after CSE: 3 additions, 8 multiplications, 2
     divisions, 4 function calls (atan 1, atan2 1, sqrt 2).
@@ -305,7 +305,7 @@ def _trailer_flat_to_tracking_state():
 def _trailer_limit_values():
     """Build the CasADi Function ``trailer_limit_values``: Values of the limited quantities along a flat jet.
 
-    Dissertation physical limits of this platform. Formula: (G57) in generated/EQUATIONS.md. Same inputs
+    Dissertation physical limits of this platform. Formula: (G69) in generated/EQUATIONS.md. Same inputs
     (and units) and named quantities as numpy_model.trailer_limit_values; operations after CSE: 2
     additions, 6 multiplications, 1 divisions, 3 function calls (abs 1, atan 1, sqrt 1).
     """

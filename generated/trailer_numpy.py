@@ -113,7 +113,7 @@ MODEL = {
 def trailer_dynamics(state, inputs, params):
     """State derivative x' = f(x, u).
 
-    Dissertation eqs 9 and 37 for this platform (q' = S(q) nu, integrated quasi-velocities). Formula: (G48) in generated/EQUATIONS.md.
+    Dissertation eqs 9 and 37 for this platform (q' = S(q) nu, integrated quasi-velocities). Formula: (G60) in generated/EQUATIONS.md.
 
     Operations after CSE: 1 additions, 7 multiplications, 1 divisions, 4 function calls (cos 2, sin 2).
 
@@ -153,7 +153,7 @@ def trailer_dynamics(state, inputs, params):
 def trailer_flat_to_state(flat, params):
     """State from the flat jet F..F^(K).
 
-    Dissertation eq 39 for this platform (stated, proved). Formula: (G49) in generated/EQUATIONS.md.
+    Dissertation eq 39 for this platform (stated, proved). Formula: (G61) in generated/EQUATIONS.md.
 
     forward branch v1 > 0, |phi| < pi/2; proved by the derivation (eq 34).
 
@@ -191,7 +191,7 @@ def trailer_flat_to_state(flat, params):
 def trailer_flat_to_input(flat, params):
     """Inputs from the flat jet F..F^(K).
 
-    Dissertation eq 39 for this platform (stated, proved). Formula: (G50) in generated/EQUATIONS.md.
+    Dissertation eq 39 for this platform (stated, proved). Formula: (G62) in generated/EQUATIONS.md.
 
     forward branch v1 > 0, |phi| < pi/2; proved by the derivation (eq 34).
 
@@ -236,7 +236,7 @@ def trailer_flat_to_input(flat, params):
 def trailer_state_to_flat(state, params):
     """Flat output F from the state.
 
-    Dissertation eq 35 for this platform. Formula: (G51) in generated/EQUATIONS.md.
+    Dissertation eq 35 for this platform. Formula: (G63) in generated/EQUATIONS.md.
 
     Operations after CSE: 0 additions, 0 multiplications, 0 divisions, 0 function calls.
 
@@ -264,7 +264,7 @@ def trailer_state_to_flat(state, params):
 def trailer_state_to_jet(tracking_state, params):
     """Flat output derivatives F..F^(2) from the tracking state.
 
-    Dissertation eq 40 for this platform (derived). Formula: (G52) in generated/EQUATIONS.md.
+    Dissertation eq 40 for this platform (derived). Formula: (G64) in generated/EQUATIONS.md.
 
     Operations after CSE: 2 additions, 13 multiplications, 1 divisions, 4 function calls (cos 2, sin 2).
 
@@ -305,7 +305,7 @@ def trailer_state_to_jet(tracking_state, params):
 def trailer_decouple(tracking_state, w, epsilon, params):
     """Tracking inputs that realise F^(3) = w (1/speed regularised with epsilon).
 
-    Dissertation eq 38 inverted, for eqs 51-52 (derived). Formula: (G53) in generated/EQUATIONS.md.
+    Dissertation eq 38 inverted, for eqs 51-52 (derived). Formula: (G65) in generated/EQUATIONS.md.
 
     Exact for epsilon = 0 (singular where the speed is zero).
 
@@ -355,7 +355,7 @@ def trailer_decouple(tracking_state, w, epsilon, params):
 def trailer_tracking_dynamics(tracking_state, tracking_inputs, params):
     """Derivative of the tracking state (state and extension).
 
-    Dissertation eq 37 with the dynamic extension. Formula: (G54) in generated/EQUATIONS.md.
+    Dissertation eq 37 with the dynamic extension. Formula: (G66) in generated/EQUATIONS.md.
 
     Operations after CSE: 2 additions, 10 multiplications, 1 divisions, 5 function calls (cos 2, sin 2, tan 1).
 
@@ -399,7 +399,7 @@ def trailer_tracking_dynamics(tracking_state, tracking_inputs, params):
 def trailer_plant_input(tracking_state, tracking_inputs, params):
     """Model inputs from the tracking state and the tracking inputs.
 
-    Dissertation the dynamic extension's output map. Formula: (G55) in generated/EQUATIONS.md.
+    Dissertation the dynamic extension's output map. Formula: (G67) in generated/EQUATIONS.md.
 
     Operations after CSE: 1 additions, 1 multiplications, 2 divisions, 2 function calls (cos 1, tan 1).
 
@@ -433,7 +433,7 @@ def trailer_plant_input(tracking_state, tracking_inputs, params):
 def trailer_flat_to_tracking_state(flat, params):
     """Tracking state from the flat jet F..F^(2).
 
-    Dissertation eq 39 for the tracking state (stated, proved). Formula: (G56) in generated/EQUATIONS.md.
+    Dissertation eq 39 for the tracking state (stated, proved). Formula: (G68) in generated/EQUATIONS.md.
 
     forward branch v1 > 0, |phi| < pi/2
 
@@ -475,7 +475,7 @@ def trailer_flat_to_tracking_state(flat, params):
 def trailer_limit_values(flat, params):
     """Values of the limited quantities along a flat jet.
 
-    Dissertation physical limits of this platform. Formula: (G57) in generated/EQUATIONS.md.
+    Dissertation physical limits of this platform. Formula: (G69) in generated/EQUATIONS.md.
 
     Operations after CSE: 2 additions, 6 multiplications, 1 divisions, 3 function calls (abs 1, atan 1, sqrt 1).
 

@@ -26,6 +26,10 @@ from flatsim.control import FLAT_GAINS, flatness_law
 from flatsim.export_c import export_c, model_functions
 from flatsim.sim.mixed import tracking_inputs
 
+#: the maps of a torque-level model (derive/models/codegen.py TORQUE_MAPS)
+TORQUE_MAPS = ("torque_dynamics", "inverse_dynamics", "constraint_forces", "kinetic_energy", "flat_to_torque_state",
+               "flat_to_torque")
+
 CC = shutil.which("cc") or shutil.which("gcc") or "cc"
 
 
@@ -73,26 +77,34 @@ def test_compiled_maps_equal_the_numpy_maps(name: str, tmp_path: Path) -> None:
     rng = np.random.default_rng(16)
     n, K, r = 15, m.flat_order, m.relative_degree
     p = np.array([m.default_params[k] for k in m.param_names]) * rng.uniform(0.8, 1.2, len(m.param_names))
-    flat = {rows: _random_jet(rng, n, rows) for rows in (r, K + 1)}
+    flat = {rows: _random_jet(rng, n, rows) for rows in {r, K + 1, m.torque_flat_order + 1} if rows > 1}
     ts = m.flat_to_tracking_state(flat[r], p)
     draws = {"state": m.flat_to_state(flat[K + 1], p), "inputs": rng.uniform(-1, 1, (n, len(m.input_names))),
              "tracking_state": ts, "tracking_inputs": rng.uniform(-1, 1, (n, 2)), "w": rng.uniform(-1, 1, (n, 2)),
              "epsilon": rng.uniform(1e-3, 0.1, (n, 1))}
+    pt = np.array([m.torque_default_params[k] for k in m.torque_param_names]) * rng.uniform(
+        0.8, 1.2, len(m.torque_param_names))
+    torque_draws = {"torque": rng.uniform(-1, 1, (n, len(m.torque_names))),
+                    "rates": rng.uniform(-1, 1, (n, len(m.torque_rate_names)))}
+    if m.has_torque_model:
+        torque_draws["state"] = m.flat_to_torque_state(flat[m.torque_flat_order + 1], pt)
     for cname, f in funcs.items():
         method = getattr(m, cname[len(name) + 1:])
+        torque_map = cname[len(name) + 1:] in TORQUE_MAPS
+        draws_f, p_f = ({**draws, **torque_draws}, pt) if torque_map else (draws, p)
         args = []
         for i in range(f.n_in()):
             key = f.name_in(i)
-            args.append(flat[f.size_in(i)[0]] if key == "flat" else None if key == "params" else draws[key])
+            args.append(flat[f.size_in(i)[0]] if key == "flat" else None if key == "params" else draws_f[key])
         kwargs = {"epsilon": None} if "epsilon" in [f.name_in(i) for i in range(f.n_in())] else {}
         compiled = ca.external(cname, str(lib))
         for k in range(n):
             pos = [a[k] for a, key in zip(args, [f.name_in(i) for i in range(f.n_in())], strict=True)
                    if key not in ("params", "epsilon")]
             extra = {"epsilon": float(draws["epsilon"][k, 0])} if kwargs else {}
-            want = method(*pos, p, **extra)
+            want = method(*pos, p_f, **extra)
             want = np.stack([want[q] for q in m.limits], -1) if isinstance(want, dict) else np.asarray(want)
-            c_args = [p if a is None else a[k] for a in args]
+            c_args = [p_f if a is None else a[k] for a in args]
             assert _close(compiled(*c_args), want) <= 1e-12, cname
     tracking = ca.external(f"{name}_tracking", str(lib))
     if name == "diffdrive":

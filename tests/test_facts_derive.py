@@ -38,27 +38,27 @@ def test_kinetic_energy_and_mass_matrix_of_eq13():
          + I * theta_dot**2) / 2
     assert _zero(lg.kinetic_energy.__wrapped__() - T)
     M = sp.Matrix([[m, 0, -m * d * s], [0, m, m * d * c], [-m * d * s, m * d * c, I + m * d**2]])
-    assert _zero(lg.mass_matrix.__wrapped__() - M)
+    assert _zero(lg.mass_matrix() - M)
 
 
 def test_velocity_terms_and_coriolis_matrix():
     h = sp.Matrix([-m * d * theta_dot**2 * c, -m * d * theta_dot**2 * s, 0])
-    assert _zero(lg.coriolis_vector.__wrapped__() - h)
+    assert _zero(lg.coriolis_vector() - h)
     V = sp.Matrix([[0, 0, -m * d * theta_dot * c], [0, 0, -m * d * theta_dot * s], [0, 0, 0]])
-    assert _zero(lg.coriolis_matrix.__wrapped__() - V)
+    assert _zero(lg.coriolis_matrix() - V)
 
 
 def test_traction_forces_and_the_constraint():
     Q = sp.Matrix([(tau_r + tau_l) * c, (tau_r + tau_l) * s, b * (tau_r - tau_l)]) / r
-    assert _zero(lg.generalized_forces.__wrapped__() - Q)
-    assert _zero(lg.input_matrix.__wrapped__() - sp.Matrix([[c, c], [s, s], [b, -b]]) / r)
+    assert _zero(lg.generalized_forces() - Q)
+    assert _zero(lg.input_matrix() - sp.Matrix([[c, c], [s, s], [b, -b]]) / r)
     assert _zero(lg.lateral_velocity.__wrapped__() - (-x_dot * s + y_dot * c))
     assert _zero(lg.constraint_matrix.__wrapped__() - sp.Matrix([[s, -c, 0]]))
 
 
 def test_null_space_and_admissible_velocities():
     S = sp.Matrix([[c, 0], [s, 0], [0, 1]])
-    assert _zero(pj.null_space.__wrapped__() - S)
+    assert _zero(pj.null_space() - S)
     # on the manifold x_dot = v cos, y_dot = v sin, theta_dot = omega
     expr = sp.Matrix([x_dot + 2 * y_dot, theta_dot * x_dot])
     assert _zero(pj.on_manifold(expr) - sp.Matrix([v * c + 2 * v * s, omega * v * c]))
@@ -67,9 +67,9 @@ def test_null_space_and_admissible_velocities():
 
 def test_reduced_model_of_eqs_19_to_24():
     mb = sp.Matrix([[m, 0], [0, I + m * d**2]])
-    assert _zero(pj.reduced_mass_matrix.__wrapped__() - mb)
-    assert _zero(pj.reduced_velocity_terms.__wrapped__() - sp.Matrix([-m * d * omega**2, m * d * v * omega]))
-    assert _zero(pj.reduced_input_matrix.__wrapped__() - sp.Matrix([[1, 1], [b, -b]]) / r)
+    assert _zero(pj.reduced_mass_matrix() - mb)
+    assert _zero(pj.reduced_velocity_terms() - sp.Matrix([-m * d * omega**2, m * d * v * omega]))
+    assert _zero(pj.reduced_input_matrix() - sp.Matrix([[1, 1], [b, -b]]) / r)
     assert _zero(pj.wheel_speeds.__wrapped__() - sp.Matrix([v + b * omega, v - b * omega]) / r)
 
 

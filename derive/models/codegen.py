@@ -17,6 +17,7 @@ import sympy as sp
 from derive.catalog import Arg, Out, Spec
 from derive.document import block, tex
 from derive.emit import CASADI_IMPORT, HEADER, NUMPY_HELPERS, casadi_function, numpy_function, op_count
+from derive.models import lagrange
 from derive.models.pipeline import EPS, Derived, rows
 from derive.symbols import F
 
@@ -24,6 +25,60 @@ JET_UNITS = ("m", "m/s", "m/s^2", "m/s^3", "m/s^4")
 #: the maps every platform has (each with one output), in order; ``limit_values`` follows if it has limits
 MODEL_MAPS = ("dynamics", "flat_to_state", "flat_to_input", "state_to_flat", "state_to_jet", "decouple",
               "tracking_dynamics", "plant_input", "flat_to_tracking_state")
+#: the maps of a platform with a torque-level model (:mod:`derive.models.lagrange`), after the others
+TORQUE_MAPS = ("torque_dynamics", "inverse_dynamics", "constraint_forces", "kinetic_energy", "flat_to_torque_state",
+               "flat_to_torque")
+
+
+def display_count(spec) -> int:
+    """How many numbered displays the ``EQUATIONS.md`` section of ``spec`` has (one per map output)."""
+    return len(MODEL_MAPS) + bool(spec.limits) + (len(TORQUE_MAPS) if spec.has_torque_model else 0)
+
+
+def _per_second(unit: str) -> str:
+    return unit + "^2" if unit.endswith("/s") else unit + "/s"
+
+
+def torque_catalog(d: Derived) -> list[Spec]:
+    """The torque-level maps of one model (eqs 12-24 generalised), empty without a torque model."""
+    s = d.spec
+    if not s.has_torque_model:
+        return []
+    n = s.name
+    tm = lagrange.torque_model(s)
+    every = (*s.params, *s.dynamic_params)
+    params = Arg("params", sp.Matrix(len(every), 1, [p.symbol for p in every]),
+                 "[" + ", ".join(p.symbol.name for p in every) + "] in " + ", ".join(p.unit for p in every)
+                 + " (kinematic, then torque-model parameters)")
+    state = Arg("state", sp.Matrix(tm.state), _units(d, tm.state))
+    torque = Arg("torque", sp.Matrix(s.torques), _units(d, s.torques))
+    nu = [q for q, _ in s.quasi]
+    rates = Arg("rates", lagrange.quasi_rates(s),
+                "[" + ", ".join(r_.name for r_ in lagrange.quasi_rates(s)) + "] in "
+                + ", ".join(_per_second(s.units[q.name]) for q in nu))
+    flat = Arg("flat", lagrange.flat_rows(s), _jet_doc(tm.flat_order + 1))
+    k = s.constraints.shape[0]
+    return [
+        Spec(f"{n}_torque_dynamics", "Torque-level model x' = f(x, tau).",
+             "eqs 20-24 for this platform (Euler-Lagrange, eq 12, projected on S(q), eqs 14-19; derived)",
+             (state, torque, params), (Out("state_dot", tm.dynamics, "d/dt " + _units(d, tm.state) + "/s"),)),
+        Spec(f"{n}_inverse_dynamics", "Torques that give the quasi-velocity rates nu'.",
+             "eq 19 solved for tau (derived)", (state, rates, params),
+             (Out("torque", tm.inverse, _units(d, s.torques)),)),
+        Spec(f"{n}_constraint_forces", "Constraint forces lambda of eq 12 along a motion (state and nu').",
+             "eq 12 on the admissible motion (derived)", (state, rates, params),
+             (Out("lambda", tm.multipliers, f"[lambda_1..lambda_{k}] in N (one per constraint row)"),),
+             "The lateral force each no-slip constraint carries (compare with a friction limit)."),
+        Spec(f"{n}_kinetic_energy", "Kinetic energy T on the admissible motion.",
+             "the spec's kinetic energy with q' = S(q) nu (eq 16)", (state, params),
+             (Out("energy", sp.Matrix([tm.energy]), "[T] in J"),)),
+        Spec(f"{n}_flat_to_torque_state", f"Torque-model state from the flat jet F..F^({tm.flat_order}).",
+             "eq 39 for the torque model (from the proved parametrisation)", (flat, params),
+             (Out("state", tm.flat_state, _units(d, tm.state)),), s.branch),
+        Spec(f"{n}_flat_to_torque", f"Torques from the flat jet F..F^({tm.flat_order}).",
+             "eq 19 on the flat parametrisation (derived, proved)", (flat, params),
+             (Out("torque", tm.flat_torque, _units(d, s.torques)),), s.branch),
+    ]
 
 
 def _units(d: Derived, symbols) -> str:
@@ -92,7 +147,7 @@ def catalog(d: Derived) -> list[Spec]:
                         (Out("values", sp.Matrix([sp.Abs(lim.expr) for lim in s.limits]),
                              "[" + ", ".join(f"|{lim.doc}|" for lim in s.limits) + "] in "
                              + ", ".join(lim.unit for lim in s.limits)),)))
-    return out
+    return out + torque_catalog(d)
 
 
 def metadata(d: Derived, specs: list[Spec]) -> dict:
@@ -117,7 +172,25 @@ def metadata(d: Derived, specs: list[Spec]) -> dict:
         "units": {k: s.units[k] for k in sorted(s.units)},
         "maps": [sp_.name for sp_ in specs],
         "proved": list(d.proofs),
+        **(_torque_metadata(d) if s.has_torque_model else {}),
     }
+
+
+def _torque_metadata(d: Derived) -> dict:
+    """``MODEL["torque"]``: names, units and defaults of the torque-level model."""
+    s = d.spec
+    tm = lagrange.torque_model(s)
+    every = (*s.params, *s.dynamic_params)
+    return {"torque": {
+        "state_names": [q.name for q in tm.state],
+        "torque_names": [q.name for q in s.torques],
+        "rate_names": [q.name for q in lagrange.quasi_rates(s)],
+        "param_names": [p.symbol.name for p in every],
+        "param_units": {p.symbol.name: p.unit for p in every},
+        "default_params": {p.symbol.name: p.default for p in every},
+        "flat_order": tm.flat_order,
+        "proved": list(tm.proofs),
+    }}
 
 
 def numpy_text(d: Derived, specs: list[Spec], numbers: dict[str, tuple[int, ...]]) -> str:
@@ -152,7 +225,8 @@ def casadi_text(d: Derived, specs: list[Spec], numbers: dict[str, tuple[int, ...
 
 
 #: left-hand sides of the displayed outputs
-LHS = {"state_dot": "\\dot x", "state": "x", "inputs": "u", "flat": "F", "jet": "[F; \\dots; F^{(r-1)}]",
+LHS = {"state_dot": "\\dot x", "state": "x", "torque": "\\tau", "lambda": "\\lambda", "energy": "T",
+       "inputs": "u", "flat": "F", "jet": "[F; \\dots; F^{(r-1)}]",
        "tracking_inputs": "\\mu", "rates": "\\dot\\xi", "tracking_state": "\\xi",
        "values": "\\text{limited values}"}
 
@@ -190,6 +264,14 @@ def markdown(d: Derived, specs: list[Spec], first: int) -> tuple[str, dict[str, 
         lines += [f"| ${tex(p.symbol)}$ | {p.unit} | {p.default} | {p.doc} |" for p in s.params]
         lines.append("")
     lines += [block("A(q)", s.constraints), block("S(q)", d.null_space)]
+    if s.has_torque_model:
+        tm = lagrange.torque_model(s)
+        dyn = ", ".join(f"${tex(p.symbol)}$ ({p.unit}, default {p.default}: {p.doc})" for p in s.dynamic_params)
+        lines += [f"Torque-level model (derive/models/lagrange.py, eqs 12-24 generalised): torques "
+                  f"$[{tl(s.torques)}]^T$, state $[{tl(tm.state)}]^T$; parameters {dyn}.", "",
+                  block("T", s.kinetic_energy), block("P", s.actuator_power),
+                  block("M(q)", lagrange.mass_matrix(s)), block("E(q)", lagrange.input_matrix(s)),
+                  block("\\bar{M}", tm.mass), block("\\bar{V}", tm.velocity_terms), block("\\bar{E}", tm.input_matrix)]
     numbers: dict[str, tuple[int, ...]] = {}
     k = first
     for sp_ in specs:
@@ -201,6 +283,8 @@ def markdown(d: Derived, specs: list[Spec], first: int) -> tuple[str, dict[str, 
             k += 1
     lines += [f"Relative degree $r = {d.relative_degree}$. Proved identically zero before emission:", ""]
     lines += [f"- {p}" for p in d.proofs]
+    if s.has_torque_model:
+        lines += [f"- {p}" for p in lagrange.torque_model(s).proofs]
     lines += ["", "| function | computes | operations after CSE |", "|---|---|---|"]
     lines += [f"| `{sp_.name}` | {sp_.summary} | {op_count(sp_).text()} |" for sp_ in specs]
     return "\n".join(lines) + "\n", numbers

@@ -89,7 +89,16 @@ class ModelSpec:
     units
         Unit of every state, input, tracking-state and tracking-input symbol, by name.
     kinetic_energy
-        ``T(q, q')`` where the spec has a dynamic model, else ``None`` (kinematic model only).
+        ``T(q, q')`` where the spec has a torque-level (Lagrangian) model, else ``None``
+        (kinematic model only); :mod:`derive.models.lagrange` derives eqs 12-24 from it.
+    actuator_power
+        Virtual power ``P(q, q', tau)`` of the actuators, linear in ``torques``: its gradient
+        in ``q'`` is the generalised force ``E(q) tau`` of eq 12 (virtual work).
+    torques
+        The torque-level model's inputs (one per quasi-velocity: the reduced model is inverted).
+    dynamic_params
+        Parameters of the torque-level model only (mass properties, wheel radius); its maps
+        take the kinematic parameters, then these.
     branch
         Assumptions under which the round trips hold (positive symbols substituted), as text.
     state_order
@@ -119,6 +128,9 @@ class ModelSpec:
     limits: tuple[Limit, ...]
     units: dict[str, str]
     kinetic_energy: sp.Expr | None = None
+    actuator_power: sp.Expr | None = None
+    torques: tuple[sp.Symbol, ...] = ()
+    dynamic_params: tuple[Param, ...] = ()
     branch: str = "forward branch: speed > 0"
     state_order: tuple[sp.Symbol, ...] = ()
 
@@ -135,6 +147,11 @@ class ModelSpec:
     @property
     def param_symbols(self) -> tuple[sp.Symbol, ...]:
         return tuple(p.symbol for p in self.params)
+
+    @property
+    def has_torque_model(self) -> bool:
+        """Whether the spec states a torque-level (Lagrangian) model."""
+        return self.kinetic_energy is not None
 
 
 def jet_symbols(order: int) -> list[tuple[sp.Symbol, sp.Symbol]]:

@@ -79,6 +79,18 @@ class Model:
     tracking_input_names: tuple[str, ...]
     units: dict[str, str]
     _numpy: ModuleType = field(repr=False, compare=False)
+    torque_state_names: tuple[str, ...] = ()
+    torque_names: tuple[str, ...] = ()
+    torque_rate_names: tuple[str, ...] = ()
+    torque_param_names: tuple[str, ...] = ()
+    torque_param_units: dict[str, str] = field(default_factory=dict)
+    torque_default_params: dict[str, float] = field(default_factory=dict)
+    torque_flat_order: int = 0
+
+    @property
+    def has_torque_model(self) -> bool:
+        """Whether the platform has a torque-level (Lagrangian) model (``torque_*`` maps)."""
+        return bool(self.torque_names)
 
     # -- parameters ---------------------------------------------------------------------
     def params_array(self, params: Params = None) -> NDArray[np.float64]:
@@ -100,6 +112,30 @@ class Model:
             raise ValueError(f"params: model {self.name} takes {len(self.param_names)} values "
                              f"({', '.join(self.param_names) or 'none'}), got shape {arr.shape}")
         return arr
+
+    def torque_params_array(self, params: Params = None) -> NDArray[np.float64]:
+        """``params`` of the torque-level maps, in ``torque_param_names`` order (kinematic, then mass
+        properties); None: the defaults; a dict may omit keys. Errors name the field."""
+        self._require_torque()
+        if params is None:
+            params = {}
+        if isinstance(params, Mapping):
+            unknown = sorted(set(params) - set(self.torque_param_names))
+            if unknown:
+                raise ValueError(f"params: unknown {unknown[0]!r} for the torque model of {self.name}; "
+                                 f"known: {', '.join(self.torque_param_names)}")
+            values = {**self.torque_default_params, **params}
+            return np.array([float(values[k]) for k in self.torque_param_names], dtype=float)
+        arr = np.asarray(params, dtype=float)
+        if arr.shape[-1:] != (len(self.torque_param_names),):
+            raise ValueError(f"params: the torque model of {self.name} takes {len(self.torque_param_names)} values "
+                             f"({', '.join(self.torque_param_names)}), got shape {arr.shape}")
+        return arr
+
+    def _require_torque(self) -> None:
+        if not self.has_torque_model:
+            raise ValueError(f"model: {self.name} has no torque-level model (its spec states no kinetic energy); "
+                             f"models with one: {', '.join(n for n in names() if get(n).has_torque_model)}")
 
     def _call(self, map_name: str, *args: Any) -> Any:
         return getattr(self._numpy, f"{self.name}_{map_name}")(*args)
@@ -167,12 +203,51 @@ class Model:
         return np.asarray(self._call("flat_to_tracking_state", self._jet(jet, self.relative_degree, "jet"),
                                      self.params_array(params)))
 
+    # -- the torque-level model (derive/models/lagrange.py) ---------------------------------
+    def torque_dynamics(self, state: ArrayLike, torque: ArrayLike, params: Params = None) -> NDArray[np.float64]:
+        """Torque-level model ``x' = f(x, tau)`` on ``torque_state_names`` (eqs 20-24 for this platform)."""
+        return np.asarray(self._call("torque_dynamics", state, torque, self.torque_params_array(params)))
+
+    def inverse_dynamics(self, state: ArrayLike, rates: ArrayLike, params: Params = None) -> NDArray[np.float64]:
+        """Torques ``(..., len(torque_names))`` that give the quasi-velocity rates ``torque_rate_names`` (eq 19)."""
+        return np.asarray(self._call("inverse_dynamics", state, rates, self.torque_params_array(params)))
+
+    def constraint_forces(self, state: ArrayLike, rates: ArrayLike, params: Params = None) -> NDArray[np.float64]:
+        """Constraint forces ``lambda`` (N, one per no-slip constraint) along a motion (eq 12)."""
+        return np.asarray(self._call("constraint_forces", state, rates, self.torque_params_array(params)))
+
+    def kinetic_energy(self, state: ArrayLike, params: Params = None) -> NDArray[np.float64]:
+        """Kinetic energy ``T`` (J) of a torque-model state, shape ``(...,)``."""
+        return np.asarray(self._call("kinetic_energy", state, self.torque_params_array(params)))[..., 0]
+
+    def flat_to_torque_state(self, jet: ArrayLike, params: Params = None) -> NDArray[np.float64]:
+        """Torque-model state from the flat jet ``(..., torque_flat_order + 1, 2)`` (forward branch)."""
+        self._require_torque()
+        return np.asarray(self._call("flat_to_torque_state", self._jet(jet, self.torque_flat_order + 1, "jet"),
+                                     self.torque_params_array(params)))
+
+    def flat_to_torque(self, jet: ArrayLike, params: Params = None) -> NDArray[np.float64]:
+        """Torques from the flat jet ``(..., torque_flat_order + 1, 2)`` (eq 19 on the flat motion)."""
+        self._require_torque()
+        return np.asarray(self._call("flat_to_torque", self._jet(jet, self.torque_flat_order + 1, "jet"),
+                                     self.torque_params_array(params)))
+
     def casadi_functions(self) -> dict[str, Any]:
         """``{"<name>_<map>": casadi.Function}``: the same maps, arguments in the NumPy order
         (``decouple`` takes ``epsilon`` as a 1-vector before ``params``)."""
         module = importlib.import_module(f"flatsim._generated.{self.name}_casadi")
         functions: dict[str, Any] = module.functions()
         return functions
+
+
+def _torque_fields(meta: Mapping[str, Any] | None) -> dict[str, Any]:
+    if not meta:
+        return {}
+    return {"torque_state_names": tuple(meta["state_names"]), "torque_names": tuple(meta["torque_names"]),
+            "torque_rate_names": tuple(meta["rate_names"]), "torque_param_names": tuple(meta["param_names"]),
+            "torque_param_units": dict(meta["param_units"]),
+            "torque_default_params": {k: float(v) for k, v in meta["default_params"].items()},
+            "torque_flat_order": int(meta["flat_order"])}
 
 
 def names() -> list[str]:
@@ -211,5 +286,6 @@ def _load(name: str) -> Model:
             tracking_input_names=tuple(meta["tracking_input_names"]),
             units=dict(meta["units"]),
             _numpy=module,
+            **_torque_fields(meta.get("torque")),
         )
     return _CACHE[name]
