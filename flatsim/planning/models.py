@@ -11,9 +11,9 @@ these take the model (a name or a ``Model``) first:
   the car's rear axle, the trailer's axle), so the requested headings are those of the
   body carrying the flat output, met exactly because ``F'''`` at rest is along them.
 - :func:`model_states`: state and inputs along a plan through ``Model.flat_to_state`` and
-  ``flat_to_input``; at an instant of rest (``F' = 0``, where those maps divide by
-  ``|F'|``) the one-sided limit from the side the motion continues to (Richardson
-  extrapolation over ``s = h, h/2, h/4, h/8``, ``h = 1e-3 T``, error ``O(h^4)``).
+  ``flat_to_input``; at an instant of rest (``F' = 0``, where those maps are ``0/0``: the
+  heading is the direction of ``F'``, the curvature ``F' x F'' / |F'|^3``) the exact one-sided
+  limit from the side the motion continues to (below).
 - :func:`check_model_limits`: maxima of the model's limited quantities
   (``Model.limit_values``: steering angle, curvature, jack-knife angle, ...) and of the
   magnitude of every state and input (``"v"``, ``"a"``, ``"delta_dot"``, ...), against the
@@ -23,22 +23,50 @@ these take the model (a name or a ``Model``) first:
   curvature, jack-knife angle; ``p = 1`` speeds and rates; ``p = 2`` accelerations); ``p`` is
   measured on the plan scaled by 2. A violated geometric limit is no duration's to fix and
   raises.
+
+Exact states at rest. About a rest instant ``t0`` the plan is a polynomial in ``s = t - t0``,
+``F'(t0 + s) = s^k G(s)`` with ``G(0) != 0``, so every map of a model (a composition of
+``+ - * /``, powers, ``sqrt``, ``atan``, ``atan2``, ``|.|``, ``sin``, ``cos``, ``tan`` of the jet
+rows) is, for ``s > 0`` on the motion side, a quotient of power series in ``s`` whose
+singular part cancels when the limit is finite. The model's own CasADi twin of the map
+(``Model.casadi_functions()``, the same expression graph as the NumPy map) is therefore
+evaluated instruction by instruction on *truncated power series* in ``u = s / h``: the jet
+rows are exact polynomials in ``u`` (the piece's Taylor coefficients about ``t0``), sums
+drop the leading coefficients that cancel (at most ``REST_TOL`` of the terms that formed
+them: round-off of an exact zero), a quotient shifts the order by the divisor's leading
+power, ``atan2(y, x)`` is the angle of the leading terms plus the integral of
+``(x y' - y x') / (x^2 + y^2)``. The limit is the constant term (zero if the series starts
+above order 0; an infinity if below, e.g. a curvature that diverges at the rest). Nothing is
+sampled or extrapolated, so the result is the limit itself to round-off for every map of
+this package's models: the heading is the direction of the first non-zero derivative of ``F``
+(``F^(k+1)(t0)``, with ``(-1)^k`` before ``t0``), the car's steering angle ``atan(L kappa0)`` and
+the trailer's hitch angle ``atan(d1 kappa0)`` with ``kappa0`` the limit of the curvature
+(``2 (c_m x c_2m) / |c_m|^3``, times ``(-1)^(m-1)`` before ``t0``, in the Taylor coefficients
+``c_j`` of ``F`` about ``t0`` when ``c_m`` is the first non-zero one and ``c_(m+1) .. c_(2m-1)`` are
+parallel to it; otherwise the curvature diverges there), speeds 0, and rates such as
+``delta_dot`` from the next terms. Richardson extrapolation (over ``s = h, h/2, h/4, h/8``,
+``h = REST_STEP T``, error ``O(h^4)`` plus the maps' round-off near ``F' = 0``) remains only
+where no exact form exists: a map without a CasADi twin (a hand-written ``Model`` such as the
+tests' bicycle may give only the NumPy ``limit_values``), an operation outside the list above,
+or a limit that is not a power series (a fractional power of ``s``; a plan that does not move
+on that side, whose heading is undetermined and comes out NaN).
 """
 
 from __future__ import annotations
 
 import math
 from collections.abc import Mapping
+from dataclasses import dataclass
 from typing import Any, Protocol
 
 import numpy as np
 from numpy.typing import ArrayLike
 
 from flatsim.angles import wrap_angle
-from flatsim.planning._common import FloatArray
+from flatsim.planning._common import FloatArray, falling
 from flatsim.planning.heading_aware import rest_to_rest
 from flatsim.planning.limits import LimitReport, Peak, peak_times
-from flatsim.planning.trajectory import REST_TOL, FlatTrajectory
+from flatsim.planning.trajectory import REST_TOL, FlatTrajectory, taylor_shift
 
 
 class Model(Protocol):
@@ -89,7 +117,7 @@ class Model(Protocol):
 
     def casadi_functions(self) -> dict[str, Any]: ...
 
-#: the Richardson step at a rest, as a fraction of the duration
+#: the Richardson step at a rest (the fallback where no exact limit exists), as a fraction of the duration
 REST_STEP = 1e-3
 
 
@@ -137,10 +165,15 @@ def _richardson(samples: FloatArray) -> FloatArray:
     return np.asarray(table[0])
 
 
-def _rest_values(m: Model, traj: FlatTrajectory, t0: float, params: Any, fn: Any) -> FloatArray:
-    """One-sided limit at ``t0`` of ``fn(jet)`` (from after ``t0``; before it at the end)."""
+def _rest_side(traj: FlatTrajectory, t0: float) -> float:
+    """The side the motion continues to from a rest at ``t0``: +1 after it, -1 before it at the end."""
+    return -1.0 if t0 >= traj.duration * (1 - 1e-12) else 1.0
+
+
+def _richardson_values(m: Model, traj: FlatTrajectory, t0: float, fn: Any) -> FloatArray:
+    """One-sided limit at ``t0`` of ``fn(jet)`` by Richardson extrapolation (the fallback, ``O(h^4)``)."""
     T = traj.duration
-    side = -1.0 if t0 >= T * (1 - 1e-12) else 1.0
+    side = _rest_side(traj, t0)
     h = REST_STEP * T
     s = h / 2.0 ** np.arange(4)
     jets = traj.eval(np.clip(t0 + side * s, 0.0, T), order=m.flat_order)
@@ -149,6 +182,328 @@ def _rest_values(m: Model, traj: FlatTrajectory, t0: float, params: Any, fn: Any
     out = _richardson(unwrapped)
     moved = np.any(unwrapped != vals, axis=0)
     return np.where(moved, wrap_angle(out), out)
+
+
+# ---- exact one-sided limits at rest: the model's CasADi maps on truncated power series --------
+
+
+class _NoSeries(Exception):
+    """The map has no limit the series arithmetic gives (an operation it lacks, a fractional power)."""
+
+
+@dataclass(frozen=True)
+class _Series:
+    """``sum_i c[i] u^(val + i)``, known to ``len(c)`` terms (``c`` empty: identically zero).
+
+    ``mag[i]`` bounds the terms that formed ``c[i]`` (``|.|`` arithmetic through sums and
+    products): a sum's leading coefficient at most ``REST_TOL * mag`` is a cancellation, zero.
+    """
+
+    val: int
+    c: FloatArray
+    mag: FloatArray
+
+    @property
+    def zero(self) -> bool:
+        return not len(self.c)
+
+
+_ZERO = _Series(0, np.zeros(0), np.zeros(0))
+
+
+def _exact(val: int, c: FloatArray) -> _Series:
+    """A series whose coefficients carry no cancellation (``mag = |c|``), exact zeros stripped."""
+    return _stripped(val, c, np.abs(c))
+
+
+def _stripped(val: int, c: FloatArray, mag: FloatArray) -> _Series:
+    big = np.flatnonzero(np.abs(c) > REST_TOL * mag)
+    return _Series(val + int(big[0]), c[big[0]:], mag[big[0]:]) if len(big) else _ZERO
+
+
+def _const(value: float, terms: int) -> _Series:
+    return _exact(0, np.concatenate([[value], np.zeros(terms - 1)]))
+
+
+def _add(a: _Series, b: _Series, sign: float = 1.0) -> _Series:
+    if b.zero:
+        return a
+    if a.zero:
+        return _Series(b.val, sign * b.c, b.mag)
+    v = min(a.val, b.val)
+    n = min(a.val + len(a.c), b.val + len(b.c)) - v
+    out, mag = np.zeros(n), np.zeros(n)
+    for s, w in ((a, 1.0), (b, sign)):
+        k = s.val - v
+        if k < n:
+            out[k:] += w * s.c[:n - k]
+            mag[k:] += s.mag[:n - k]
+    return _stripped(v, out, mag)
+
+
+def _mul(a: _Series, b: _Series) -> _Series:
+    if a.zero or b.zero:
+        return _ZERO
+    n = min(len(a.c), len(b.c))
+    return _Series(a.val + b.val, np.convolve(a.c[:n], b.c[:n])[:n], np.convolve(a.mag[:n], b.mag[:n])[:n])
+
+
+def _div(a: _Series, b: _Series) -> _Series:
+    if b.zero:
+        raise _NoSeries("division by zero")
+    b = _exact(b.val, b.c)  # an exact zero leading (an angle of 0) is no pole
+    if a.zero:
+        return _ZERO
+    n = min(len(a.c), len(b.c))
+    q = np.zeros(n)
+    for k in range(n):  # b0 q_k = a_k - sum_{j=1..k} b_j q_(k-j)
+        q[k] = (a.c[k] - float(b.c[1:k + 1] @ q[k - 1::-1])) / b.c[0] if k else a.c[0] / b.c[0]
+    return _Series(a.val - b.val, q, np.abs(q))
+
+
+def _pow(a: _Series, p: float) -> _Series:
+    """``a^p``: ``k c0 w_k = sum_j ((p + 1) j - k) c_j w_(k-j)`` (the series of ``(1 + x)^p``)."""
+    if a.zero:
+        if p > 0:
+            return _ZERO
+        raise _NoSeries("a non-positive power of zero")
+    val = a.val * p
+    if val != round(val) or (a.c[0] < 0 and p != round(p)):
+        raise _NoSeries("a fractional power at rest")
+    c, n = a.c, len(a.c)
+    w = np.zeros(n)
+    w[0] = c[0] ** p
+    for k in range(1, n):
+        j = np.arange(1, k + 1)
+        w[k] = float(np.sum(((p + 1) * j - k) * c[1:k + 1] * w[k - j])) / (k * c[0])
+    return _Series(round(val), w, np.abs(w))
+
+
+def _taylor(a: _Series, n: int) -> FloatArray:
+    """Coefficients of ``u^0 .. u^(n-1)`` of a series with ``val >= 0`` known that far."""
+    out = np.zeros(n)
+    if not a.zero:
+        if a.val < 0 or a.val + len(a.c) < n:
+            raise _NoSeries("a series too short or with a pole")
+        out[a.val:] = a.c[:n - a.val]
+    return out
+
+
+def _integrated(w0: float, rate: FloatArray) -> _Series:
+    """The series with constant ``w0`` and derivative ``rate`` (Taylor coefficients)."""
+    w = np.concatenate([[w0], rate / np.arange(1, len(rate) + 1)])
+    return _Series(0, w, np.abs(w))
+
+
+def _d(c: FloatArray) -> FloatArray:
+    return c[1:] * np.arange(1, len(c))
+
+
+def _atan2(y: _Series, x: _Series) -> _Series:
+    """``atan2(y, x)`` for ``u > 0``: the angle of the leading terms, rate ``(x y' - y x') / (x^2 + y^2)``."""
+    if y.zero and x.zero:
+        raise _NoSeries("atan2(0, 0): the direction is undetermined")
+    v = min(s.val for s in (y, x) if not s.zero)
+    n = min(s.val + len(s.c) for s in (y, x) if not s.zero) - v
+    Y, X = (_taylor(_Series(s.val - v, s.c, s.mag), n) for s in (y, x))
+    w0 = math.atan2(Y[0], X[0])
+    if n < 2:
+        return _Series(0, np.array([w0]), np.array([abs(w0)]))
+    num = np.convolve(X, _d(Y))[:n - 1] - np.convolve(Y, _d(X))[:n - 1]
+    den = np.convolve(X, X)[:n - 1] + np.convolve(Y, Y)[:n - 1]
+    rate = _div(_Series(0, num, np.abs(num)), _Series(0, den, den))
+    return _integrated(w0, _taylor(rate, n - 1))
+
+
+def _atan(a: _Series) -> _Series:
+    if a.zero:
+        return _ZERO
+    if a.val < 0:  # atan(a) = sign(a) pi/2 - atan(1/a)
+        return _add(_const(math.copysign(math.pi / 2, a.c[0]), len(a.c)), _atan(_div(_const(1.0, len(a.c)), a)), -1)
+    n = a.val + len(a.c)
+    A = _taylor(a, n)
+    den = 1 + np.convolve(A, A)[:n - 1]
+    rate = _div(_Series(0, _d(A), np.abs(_d(A))), _Series(0, den, np.abs(den)))
+    return _integrated(math.atan(A[0]), _taylor(rate, n - 1))
+
+
+def _sin_cos(a: _Series) -> tuple[_Series, _Series]:
+    """``sin a, cos a`` (``val >= 0``): ``s' = c a'``, ``c' = -s a'``, coefficient by coefficient."""
+    if a.val < 0:
+        raise _NoSeries("sin/cos of an unbounded argument")
+    n = a.val + len(a.c)
+    A = _taylor(a, n)
+    dA = _d(A)
+    s, c = np.zeros(n), np.zeros(n)
+    s[0], c[0] = math.sin(A[0]), math.cos(A[0])
+    for k in range(1, n):
+        s[k] = float(dA[:k] @ c[k - 1::-1]) / k
+        c[k] = -float(dA[:k] @ s[k - 1::-1]) / k
+    return _exact(0, s), _exact(0, c)
+
+
+def _fabs(a: _Series) -> _Series:
+    lead = np.flatnonzero(a.c)
+    return a if not len(lead) or a.c[lead[0]] > 0 else _Series(a.val, -a.c, a.mag)
+
+
+def _unary(op: int, a: _Series, terms: int) -> _Series:
+    import casadi as ca
+
+    if op == ca.OP_NEG:
+        return _Series(a.val, -a.c, a.mag)
+    if op == ca.OP_TWICE:
+        return _Series(a.val, 2 * a.c, 2 * a.mag)
+    if op == ca.OP_SQ:
+        return _mul(a, a)
+    if op == ca.OP_INV:
+        return _div(_const(1.0, terms), a)
+    if op == ca.OP_SQRT:
+        return _pow(a, 0.5)
+    if op == ca.OP_FABS:
+        return _fabs(a)
+    if op == ca.OP_ATAN:
+        return _atan(a)
+    if op in (ca.OP_SIN, ca.OP_COS, ca.OP_TAN):
+        s, c = _sin_cos(a)
+        return s if op == ca.OP_SIN else c if op == ca.OP_COS else _div(s, c)
+    raise _NoSeries(f"CasADi operation {op}")
+
+
+def _binary(op: int, a: _Series, b: _Series) -> _Series:
+    import casadi as ca
+
+    if op == ca.OP_ADD:
+        return _add(a, b)
+    if op == ca.OP_SUB:
+        return _add(a, b, -1.0)
+    if op == ca.OP_MUL:
+        return _mul(a, b)
+    if op == ca.OP_DIV:
+        return _div(a, b)
+    if op == ca.OP_ATAN2:
+        return _atan2(a, b)
+    if op in (ca.OP_CONSTPOW, ca.OP_POW):
+        if b.zero:
+            return _const(1.0, max(len(a.c), 1))
+        if b.val != 0 or np.any(b.c[1:]):
+            raise _NoSeries("a power with a varying exponent")
+        return _pow(a, float(b.c[0]))
+    raise _NoSeries(f"CasADi operation {op}")
+
+
+def _series_eval(fn: Any, inputs: list[list[_Series]], terms: int) -> list[list[_Series]]:
+    """Evaluate the SX ``casadi.Function`` ``fn`` instruction by instruction on series inputs
+    (one list of series per input, in CasADi's column-major nonzero order)."""
+    import casadi as ca
+
+    if not fn.is_a("SXFunction"):
+        raise _NoSeries("not an SX function")
+    work: dict[int, _Series] = {}
+    out = [[_ZERO] * fn.nnz_out(i) for i in range(fn.n_out())]
+    for k in range(fn.n_instructions()):
+        op, args, res = fn.instruction_id(k), fn.instruction_input(k), fn.instruction_output(k)
+        if op == ca.OP_INPUT:
+            work[res[0]] = inputs[args[0]][args[1]]
+        elif op == ca.OP_OUTPUT:
+            out[res[0]][res[1]] = work[args[0]]
+        elif op == ca.OP_CONST:
+            work[res[0]] = _const(float(fn.instruction_constant(k)), terms)
+        elif len(args) == 1:
+            work[res[0]] = _unary(op, work[args[0]], terms)
+        else:
+            work[res[0]] = _binary(op, work[args[0]], work[args[1]])
+    return out
+
+
+def _limit(s: _Series) -> float:
+    """The value at ``u -> 0+``: 0 above order 0, the constant term, or an infinity of its sign."""
+    if s.zero or s.val > 0:
+        return 0.0
+    return float(s.c[0]) if s.val == 0 else math.copysign(math.inf, float(s.c[0]))
+
+
+#: each model's CasADi maps, fetched once (keyed by ``id``; the model is kept so the id stays its own)
+_CASADI: dict[int, tuple[Model, dict[str, Any]]] = {}
+
+
+def _casadi_map(m: Model, which: str) -> Any:
+    entry = _CASADI.get(id(m))
+    if entry is None or entry[0] is not m:
+        entry = _CASADI[id(m)] = (m, dict(m.casadi_functions()))
+    return entry[1].get(f"{m.name}_{which}")
+
+
+def param_vector(m: Model, params: Any) -> FloatArray:
+    """``params`` (a dict updating ``default_params``, an array in ``param_names`` order, or None) as
+    the vector the CasADi maps take."""
+    if hasattr(m, "params_array"):
+        return np.asarray(m.params_array(params), dtype=float).reshape(-1)
+    names = tuple(m.param_names)
+    if params is None or isinstance(params, Mapping):
+        values = dict(m.default_params or {}) | dict(params or {})
+        return np.array([float(values[k]) for k in names])
+    return np.asarray(params, dtype=float).reshape(-1)
+
+
+def _rest_jet(traj: FlatTrajectory, t0: float, order: int) -> tuple[list[_Series], int]:
+    """Rows ``F .. F^(order)`` at ``t = t0 + side h u`` as series in ``u`` (column-major, as CasADi's
+    jet input), from the piece's Taylor coefficients about ``t0``; and the number of terms kept."""
+    side = _rest_side(traj, t0)
+    b = traj.breaks
+    k = int(np.clip(np.searchsorted(b, t0, side="right" if side > 0 else "left") - 1, 0, len(b) - 2))
+    width = float(b[k + 1] - b[k])
+    offset, c = t0 - b[k], traj.coeffs[k]
+    if offset > width / 2:  # the expansion about the nearer end, as FlatTrajectory.eval
+        offset, c = t0 - b[k + 1], traj.right_coeffs[k]
+    deg = traj.degree
+    # u = 1 at a fraction 1 / (2 deg) of the piece: the coefficients of a polynomial of degree deg
+    # bounded on the piece then fall off (binomial(deg, i) / (2 deg)^i <= 1 / (2^i i!)), so one scale
+    # per series tells a cancellation (REST_TOL of it) from a term; the limits do not depend on h
+    h = side * width / (2 * max(deg, 1))
+    coef = taylor_shift(c, np.array(offset)) * h ** np.arange(deg + 1)  # F(t0 + h u) = sum coef[:, i] u^i
+    coef[:, 1] = 0.0  # t0 is the rest: F'(t0) = 0
+    motion = float(np.max(np.abs(coef[:, 1:]))) if deg else 0.0
+    for col in range(2):  # leading round-off (below REST_TOL of the motion) is no term: F''(t0) = 0 exactly
+        lead = np.flatnonzero(np.abs(coef[col, 1:]) > REST_TOL * motion)
+        coef[col, 1:1 + (int(lead[0]) if len(lead) else deg)] = 0.0
+    terms = max(48, 3 * (deg + 1))
+    rows: list[list[_Series]] = [[], []]
+    for j in range(order + 1):
+        for col in range(2):
+            series = np.zeros(terms)
+            if j <= deg:
+                series[:deg + 1 - j] = coef[col, j:] * np.array([falling(i, j) for i in range(j, deg + 1)]) / h**j
+            rows[col].append(_exact(0, series))
+    return rows[0] + rows[1], terms
+
+
+def _rest_limits(m: Model, traj: FlatTrajectory, t0: float, params: Any, maps: tuple[str, ...]) -> FloatArray | None:
+    """Exact one-sided limits at the rest ``t0`` of the model's maps ``maps`` (concatenated), or None
+    where no exact form exists (a map without a CasADi twin, or the series fail: see the module text)."""
+    fns = [_casadi_map(m, which) for which in maps]
+    if any(fn is None for fn in fns):
+        return None
+    jet, terms = _rest_jet(traj, t0, m.flat_order)
+    pvec = [_const(float(v), terms) for v in param_vector(m, params)]
+    out: list[float] = []
+    try:
+        for fn in fns:
+            inputs = [jet, pvec][:fn.n_in()]
+            if fn.n_in() != len(inputs) or [fn.nnz_in(i) for i in range(fn.n_in())] != [len(x) for x in inputs]:
+                return None
+            out.extend(_limit(s) for s in _series_eval(fn, inputs, terms)[0])
+    except _NoSeries:
+        return None
+    return np.array(out)
+
+
+def _rest_values(m: Model, traj: FlatTrajectory, t0: float, params: Any, maps: tuple[str, ...],
+                 fn: Any) -> FloatArray:
+    """One-sided limit at ``t0`` of the maps ``maps`` (``fn(jet)`` their NumPy values): exact by
+    :func:`_rest_limits`, by Richardson extrapolation where no exact form exists."""
+    exact = _rest_limits(m, traj, t0, params, maps)
+    return exact if exact is not None else _richardson_values(m, traj, t0, fn)
 
 
 def _rest_mask(jet: FloatArray) -> np.ndarray:
@@ -161,7 +516,10 @@ def model_states(model: str | Model, traj: FlatTrajectory, t: ArrayLike, params:
     """State ``(len(t), n)`` and inputs ``(len(t), m)`` of ``model`` along ``traj``.
 
     ``Model.flat_to_state`` / ``flat_to_input`` on the jet (the model's flat parametrisation);
-    at rest instants the one-sided limit (Richardson extrapolation, see the module text).
+    at rest instants the exact one-sided limit from the side the motion continues to (after
+    ``t0``; before it at the end): the model's CasADi maps on the jet as truncated power
+    series in the local time, exact for every model of :mod:`flatsim.models` (module text);
+    Richardson extrapolation only where a map has no exact series form.
     Forward gear only: a reverse piece raises (the models' maps give the forward branch).
     """
     m = resolve(model)
@@ -172,7 +530,8 @@ def model_states(model: str | Model, traj: FlatTrajectory, t: ArrayLike, params:
     state, inputs = _maps(m, jet, params)
     n = state.shape[-1]
     for i in np.flatnonzero(_rest_mask(jet)):
-        both = _rest_values(m, traj, float(tt[i]), params, lambda j: np.concatenate(_maps(m, j, params), axis=-1))
+        both = _rest_values(m, traj, float(tt[i]), params, ("flat_to_state", "flat_to_input"),
+                            lambda j: np.concatenate(_maps(m, j, params), axis=-1))
         state[i], inputs[i] = both[:n], both[n:]
     return state, inputs
 
@@ -224,7 +583,7 @@ def _quantities_fn(m: Model, traj: FlatTrajectory, params: Any) -> Any:
             return np.stack([np.abs(m.limit_values(j, params)[k]) for k in names], axis=-1)
 
         for i in np.flatnonzero(_rest_mask(jet)) if names else ():  # the same one-sided limit as the state
-            lim = _rest_values(m, traj, float(t[i]), params, limited)
+            lim = _rest_values(m, traj, float(t[i]), params, ("limit_values",), limited)
             for key, v in zip(names, lim, strict=True):
                 values[key][i] = v
         for col, name in enumerate(m.state_names):
