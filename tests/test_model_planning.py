@@ -98,6 +98,21 @@ def test_car_starting_on_a_circle_tangent_quintic(alpha: float) -> None:
     assert inputs_b[0] == pytest.approx([-2 * A, delta_dot], abs=1e-12)
 
 
+def test_car_just_after_the_rest_of_the_quintic() -> None:
+    """At s = 1e-9 .. 1e-6 after the rest, delta = atan(L (kappa0 + kappa1 s)) + O(s^2) and
+    delta_dot = L kappa1 / (1 + (L kappa0)^2) + O(s), where the bicycle's formulas lose
+    eps / s^2 to cancellation (F' x F'' ~ s^3 of terms ~ s): the maps near a rest are summed
+    from their series about it, and check_model_limits' peaks of delta_dot stay the hand value."""
+    car = models.get("car")
+    L = car.default_params["L"]
+    traj = _trajectory(_quintic(-2.5, (0.0, 0.0), A, B, C, D, G), 2.0)
+    s = np.array([1e-9, 1e-7, 1e-6])
+    state, inputs = model_states(car, traj, s)
+    assert state[:, 4] == pytest.approx(np.arctan(L * (KAPPA0 + KAPPA1 * s)), abs=1e-12)
+    assert inputs[:, 1] == pytest.approx(L * KAPPA1 / (1 + (L * KAPPA0) ** 2), abs=1e-6)
+    assert inputs[:, 0] == pytest.approx(2 * A + 6 * B * s, abs=1e-9)  # v = 2As + 3Bs^2 + O(s^5): v' = 2A + 6Bs
+
+
 def test_trailer_and_diffdrive_at_the_start_of_the_quintic() -> None:
     """Trailer: hitch angle atan(d1 kappa0), tractor speed 0, yaw rate theta' + phi' =
     kappa v1 + d1 kappa' / (1 + (d1 kappa0)^2) -> the second term. Differential drive: heading,
@@ -156,3 +171,4 @@ def test_a_limit_without_a_casadi_twin_falls_back_to_richardson() -> None:
     peak = check_model_limits(hidden, traj).peaks["delta_max"]
     assert peak.time == 0.0 and peak.value == pytest.approx(math.atan(L / R), abs=1e-6)
     assert model_states(hidden, traj, [0.0])[0][0, 4] == pytest.approx(math.atan(L / R), abs=1e-12)
+

@@ -44,7 +44,10 @@ the trailer's hitch angle ``atan(d1 kappa0)`` with ``kappa0`` the limit of the c
 (``2 (c_m x c_2m) / |c_m|^3``, times ``(-1)^(m-1)`` before ``t0``, in the Taylor coefficients
 ``c_j`` of ``F`` about ``t0`` when ``c_m`` is the first non-zero one and ``c_(m+1) .. c_(2m-1)`` are
 parallel to it; otherwise the curvature diverges there), speeds 0, and rates such as
-``delta_dot`` from the next terms. Richardson extrapolation (over ``s = h, h/2, h/4, h/8``,
+``delta_dot`` from the next terms. Near a rest at a break point (within ``NEAR_REST`` of the piece) the
+maps are summed from the same series at ``t`` (the direct formulas lose ``eps (width / s)^3``
+to the cancellation there: ``delta_dot`` of 9e6 rad/s 4e-8 s from a rest, a jack-knife angle
+of 1.15 rad for 0.93). Richardson extrapolation (over ``s = h, h/2, h/4, h/8``,
 ``h = REST_STEP T``, error ``O(h^4)`` plus the maps' round-off near ``F' = 0``) remains only
 where no exact form exists: a map without a CasADi twin (a hand-written ``Model`` such as the
 tests' bicycle may give only the NumPy ``limit_values``), an operation outside the list above,
@@ -446,10 +449,13 @@ def param_vector(m: Model, params: Any) -> FloatArray:
     return np.asarray(params, dtype=float).reshape(-1)
 
 
-def _rest_jet(traj: FlatTrajectory, t0: float, order: int) -> tuple[list[_Series], int]:
-    """Rows ``F .. F^(order)`` at ``t = t0 + side h u`` as series in ``u`` (column-major, as CasADi's
-    jet input), from the piece's Taylor coefficients about ``t0``; and the number of terms kept."""
-    side = _rest_side(traj, t0)
+def _expansion(traj: FlatTrajectory, t0: float, side: float) -> tuple[FloatArray, float]:
+    """Coefficients ``coef (2, deg + 1)`` of ``F(t0 + h u)`` in ``u`` on the side ``side`` of ``t0``, and ``h``.
+
+    ``h = side width / (2 deg)``: the coefficients of a polynomial of degree ``deg`` bounded on
+    its piece then fall off (``binomial(deg, i) / (2 deg)^i <= 1 / (2^i i!)``), so one scale per
+    series tells a cancellation (``REST_TOL`` of it) from a term; no limit depends on ``h``.
+    """
     b = traj.breaks
     k = int(np.clip(np.searchsorted(b, t0, side="right" if side > 0 else "left") - 1, 0, len(b) - 2))
     width = float(b[k + 1] - b[k])
@@ -457,11 +463,15 @@ def _rest_jet(traj: FlatTrajectory, t0: float, order: int) -> tuple[list[_Series
     if offset > width / 2:  # the expansion about the nearer end, as FlatTrajectory.eval
         offset, c = t0 - b[k + 1], traj.right_coeffs[k]
     deg = traj.degree
-    # u = 1 at a fraction 1 / (2 deg) of the piece: the coefficients of a polynomial of degree deg
-    # bounded on the piece then fall off (binomial(deg, i) / (2 deg)^i <= 1 / (2^i i!)), so one scale
-    # per series tells a cancellation (REST_TOL of it) from a term; the limits do not depend on h
     h = side * width / (2 * max(deg, 1))
-    coef = taylor_shift(c, np.array(offset)) * h ** np.arange(deg + 1)  # F(t0 + h u) = sum coef[:, i] u^i
+    return taylor_shift(c, np.array(offset)) * h ** np.arange(deg + 1), h
+
+
+def _rest_jet(traj: FlatTrajectory, t0: float, order: int, side: float) -> tuple[list[_Series], int, float]:
+    """Rows ``F .. F^(order)`` at ``t = t0 + h u`` as series in ``u`` (column-major, as CasADi's jet
+    input) for a rest at ``t0`` (``F'(t0)`` taken as 0), the number of terms kept, and ``h``."""
+    coef, h = _expansion(traj, t0, side)
+    deg = traj.degree
     coef[:, 1] = 0.0  # t0 is the rest: F'(t0) = 0
     motion = float(np.max(np.abs(coef[:, 1:]))) if deg else 0.0
     for col in range(2):  # leading round-off (below REST_TOL of the motion) is no term: F''(t0) = 0 exactly
@@ -475,27 +485,58 @@ def _rest_jet(traj: FlatTrajectory, t0: float, order: int) -> tuple[list[_Series
             if j <= deg:
                 series[:deg + 1 - j] = coef[col, j:] * np.array([falling(i, j) for i in range(j, deg + 1)]) / h**j
             rows[col].append(_exact(0, series))
-    return rows[0] + rows[1], terms
+    return rows[0] + rows[1], terms, h
+
+
+#: series about rests already evaluated: (model, trajectory, the series and h), by their ids and the rest
+_SERIES_CACHE: dict[tuple[Any, ...], tuple[Model, FlatTrajectory, list[_Series] | None, float]] = {}
+
+
+def _rest_series(m: Model, traj: FlatTrajectory, t0: float, side: float, params: Any,
+                 maps: tuple[str, ...]) -> tuple[list[_Series] | None, float]:
+    """The outputs of the model's maps ``maps`` (concatenated) about the rest ``t0`` on the side ``side``
+    as series in ``u = (t - t0) / h``, and ``h``; None where no exact form exists (module text)."""
+    pvec = param_vector(m, params)
+    key = (id(m), id(traj), t0, side, maps, pvec.tobytes())
+    hit = _SERIES_CACHE.get(key)
+    if hit is not None and hit[0] is m and hit[1] is traj:
+        return hit[2], hit[3]
+    jet, terms, h = _rest_jet(traj, t0, m.flat_order, side)
+    found: list[_Series] = []
+    out: list[_Series] | None = found
+    fns = [_casadi_map(m, which) for which in maps]
+    try:
+        for fn in fns:
+            inputs = [jet, [_const(float(v), terms) for v in pvec]][:fn.n_in()] if fn is not None else []
+            if fn is None or fn.n_in() != len(inputs) or \
+                    [fn.nnz_in(i) for i in range(fn.n_in())] != [len(x) for x in inputs]:
+                raise _NoSeries("no CasADi twin of the map")
+            found.extend(_series_eval(fn, inputs, terms)[0])
+    except _NoSeries:
+        out = None
+    if len(_SERIES_CACHE) >= 64:
+        _SERIES_CACHE.pop(next(iter(_SERIES_CACHE)))
+    _SERIES_CACHE[key] = (m, traj, out, h)
+    return out, h
+
+
+def _series_at(series: list[_Series], u: FloatArray) -> FloatArray:
+    """Values ``(len(u), len(series))`` of the series at ``u >= 0`` (the limits at ``u = 0``)."""
+    out = np.zeros((len(u), len(series)))
+    for j, sj in enumerate(series):
+        if sj.zero:
+            continue
+        with np.errstate(divide="ignore", invalid="ignore", over="ignore"):
+            out[:, j] = u ** float(sj.val) * np.polynomial.polynomial.polyval(u, sj.c)
+        out[u == 0, j] = _limit(sj)
+    return out
 
 
 def _rest_limits(m: Model, traj: FlatTrajectory, t0: float, params: Any, maps: tuple[str, ...]) -> FloatArray | None:
     """Exact one-sided limits at the rest ``t0`` of the model's maps ``maps`` (concatenated), or None
     where no exact form exists (a map without a CasADi twin, or the series fail: see the module text)."""
-    fns = [_casadi_map(m, which) for which in maps]
-    if any(fn is None for fn in fns):
-        return None
-    jet, terms = _rest_jet(traj, t0, m.flat_order)
-    pvec = [_const(float(v), terms) for v in param_vector(m, params)]
-    out: list[float] = []
-    try:
-        for fn in fns:
-            inputs = [jet, pvec][:fn.n_in()]
-            if fn.n_in() != len(inputs) or [fn.nnz_in(i) for i in range(fn.n_in())] != [len(x) for x in inputs]:
-                return None
-            out.extend(_limit(s) for s in _series_eval(fn, inputs, terms)[0])
-    except _NoSeries:
-        return None
-    return np.array(out)
+    series, _ = _rest_series(m, traj, t0, _rest_side(traj, t0), params, maps)
+    return None if series is None else _series_at(series, np.zeros(1))[0]
 
 
 def _rest_values(m: Model, traj: FlatTrajectory, t0: float, params: Any, maps: tuple[str, ...],
@@ -504,6 +545,46 @@ def _rest_values(m: Model, traj: FlatTrajectory, t0: float, params: Any, maps: t
     :func:`_rest_limits`, by Richardson extrapolation where no exact form exists."""
     exact = _rest_limits(m, traj, t0, params, maps)
     return exact if exact is not None else _richardson_values(m, traj, t0, fn)
+
+
+#: within this fraction of a piece from a rest at its end, the maps are summed from their series
+#: about the rest (the direct maps lose ~eps (width / s)^3 to cancellation at a distance s)
+NEAR_REST = 0.01
+
+
+def _map_values(m: Model, traj: FlatTrajectory, t: FloatArray, jet: FloatArray, params: Any,
+                maps: tuple[str, ...], fn: Any) -> FloatArray:
+    """``fn(jet)`` (the NumPy maps ``maps`` at ``t``), with the rests and their neighbourhoods exact.
+
+    Near a break point at which the plan is at rest (its end points for a rest-to-rest plan),
+    within ``NEAR_REST`` of the piece, the values are the maps' series about the rest summed at
+    ``t`` (the limit at the rest itself); other rest instants (``F' = 0`` inside a piece) take
+    :func:`_rest_values`.
+    """
+    with np.errstate(invalid="ignore", divide="ignore", over="ignore"):
+        values = np.array(fn(jet), dtype=float)
+    done = np.zeros(len(t), dtype=bool)
+    b = traj.breaks
+    for k, t0 in enumerate(b.tolist()):
+        for side in (-1.0, 1.0):  # at an inner break the motion after it wins
+            if (side < 0 and k == 0) or (side > 0 and k == len(b) - 1):
+                continue
+            width = float(b[k + 1] - b[k]) if side > 0 else float(b[k] - b[k - 1])
+            near = (side * (t - t0) >= 0) & (side * (t - t0) <= NEAR_REST * width)
+            if not np.any(near):
+                continue
+            coef, _ = _expansion(traj, t0, side)
+            motion = float(np.max(np.abs(coef[:, 1:]))) if traj.degree else 0.0
+            if not (motion > 0 and float(np.max(np.abs(coef[:, 1]))) <= REST_TOL * motion):
+                continue  # moving through this break
+            series, h = _rest_series(m, traj, t0, side, params, maps)
+            if series is None:
+                continue
+            values[near] = _series_at(series, (t[near] - t0) / h)
+            done |= near
+    for i in np.flatnonzero(_rest_mask(jet) & ~done):
+        values[i] = _rest_values(m, traj, float(t[i]), params, maps, fn)
+    return values
 
 
 def _rest_mask(jet: FloatArray) -> np.ndarray:
@@ -518,8 +599,9 @@ def model_states(model: str | Model, traj: FlatTrajectory, t: ArrayLike, params:
     ``Model.flat_to_state`` / ``flat_to_input`` on the jet (the model's flat parametrisation);
     at rest instants the exact one-sided limit from the side the motion continues to (after
     ``t0``; before it at the end): the model's CasADi maps on the jet as truncated power
-    series in the local time, exact for every model of :mod:`flatsim.models` (module text);
-    Richardson extrapolation only where a map has no exact series form.
+    series in the local time, exact for every model of :mod:`flatsim.models` (module text),
+    and within ``NEAR_REST`` of such a rest the same series summed at ``t``; Richardson
+    extrapolation only where a map has no exact series form.
     Forward gear only: a reverse piece raises (the models' maps give the forward branch).
     """
     m = resolve(model)
@@ -527,12 +609,10 @@ def model_states(model: str | Model, traj: FlatTrajectory, t: ArrayLike, params:
     if np.any(traj.gear_at(tt) < 0):
         raise ValueError("traj: a reverse piece; the model-aware maps are the forward branch (plan forward)")
     jet = traj.eval(tt, order=m.flat_order)
-    state, inputs = _maps(m, jet, params)
-    n = state.shape[-1]
-    for i in np.flatnonzero(_rest_mask(jet)):
-        both = _rest_values(m, traj, float(tt[i]), params, ("flat_to_state", "flat_to_input"),
-                            lambda j: np.concatenate(_maps(m, j, params), axis=-1))
-        state[i], inputs[i] = both[:n], both[n:]
+    n = len(m.state_names)
+    both = _map_values(m, traj, tt, jet, params, ("flat_to_state", "flat_to_input"),
+                       lambda j: np.concatenate(_maps(m, j, params), axis=-1))
+    state, inputs = both[:, :n], both[:, n:]
     return state, inputs
 
 
@@ -576,16 +656,16 @@ def _quantities_fn(m: Model, traj: FlatTrajectory, params: Any) -> Any:
     def _quantities(t: FloatArray) -> dict[str, FloatArray]:
         state, inputs = model_states(m, traj, t, params)
         jet = traj.eval(t, order=m.flat_order)
-        values = {k: np.abs(np.asarray(v, dtype=float)) for k, v in m.limit_values(jet, params).items()}
-        names = list(values)
+        names = list(m.limits)
 
         def limited(j: FloatArray) -> FloatArray:
-            return np.stack([np.abs(m.limit_values(j, params)[k]) for k in names], axis=-1)
+            lim = m.limit_values(j, params)
+            return np.stack([np.abs(np.asarray(lim[k], dtype=float)) for k in names], axis=-1)
 
-        for i in np.flatnonzero(_rest_mask(jet)) if names else ():  # the same one-sided limit as the state
-            lim = _rest_values(m, traj, float(t[i]), params, ("limit_values",), limited)
-            for key, v in zip(names, lim, strict=True):
-                values[key][i] = v
+        values: dict[str, FloatArray] = {}
+        if names:  # the same exact rests as the state
+            lim = np.abs(_map_values(m, traj, t, jet, params, ("limit_values",), limited))
+            values = {key: lim[:, i] for i, key in enumerate(names)}
         for col, name in enumerate(m.state_names):
             values.setdefault(name, np.abs(state[:, col]))
         for col, name in enumerate(m.input_names):
