@@ -172,3 +172,37 @@ def test_a_limit_without_a_casadi_twin_falls_back_to_richardson() -> None:
     assert peak.time == 0.0 and peak.value == pytest.approx(math.atan(L / R), abs=1e-6)
     assert model_states(hidden, traj, [0.0])[0][0, 4] == pytest.approx(math.atan(L / R), abs=1e-12)
 
+
+def _jerk_cost(traj: FlatTrajectory) -> float:
+    """``int_0^T |F'''|^2 dt`` by 40-point Gauss-Legendre (exact for these degree-15 polynomials)."""
+    x, w = np.polynomial.legendre.leggauss(40)
+    T = traj.duration
+    jerk = traj.eval(T * (x + 1) / 2, order=3)[:, 3]
+    return float(T / 2 * np.sum(w * np.sum(jerk**2, axis=-1)))
+
+
+@pytest.mark.parametrize(("name", "goal", "T", "key", "bound"), [
+    ("car", (3.0, 0.5, 0.0), 8.0, "delta_max", 0.2),          # a short lateral move, steering at most 0.2 rad
+    ("trailer", (3.0, 1.0, 0.0), 10.0, "jackknife_max", 0.3),  # hitch angle at most 0.3 rad
+])
+def test_optimal_plan_imposes_the_geometric_limit(name: str, goal: tuple[float, float, float], T: float,
+                                                  key: str, bound: float) -> None:
+    """The jerk optimum with the limit relaxed (1.5 rad, curvature 1e3 1/m) exceeds ``bound``: the
+    limit is active. With it imposed in the optimisation the plan meets it on a dense grid (and its
+    exact values at the two rests), reaches the rest poses, and costs no less than the relaxed
+    optimum (a constrained minimum over a subset of the same decision space)."""
+    from flatsim.planning.optimal_models import plan_model
+
+    m = models.get(name)
+    loose = {k: (1.5 if k != "curvature_max" else 1e3) for k in m.limits}
+    free = plan_model(name, (0, 0, 0), goal, T, limits=loose)
+    tight = plan_model(name, (0, 0, 0), goal, T, limits={key: bound})
+    t = np.linspace(0.0, T, 4001)
+    column = 4 if name == "car" else 3  # delta of the car's state, phi of the trailer's
+    assert np.max(np.abs(model_states(m, free, t)[0][:, column])) > 1.2 * bound
+    state, _ = model_states(m, tight, t)
+    assert np.max(np.abs(state[:, column])) <= bound
+    assert np.max(np.abs(m.limit_values(tight.eval(t[1:-1], order=3))[key])) <= bound
+    assert state[[0, -1], :3] == pytest.approx(np.array([[0, 0, 0], goal]), abs=1e-9)
+    assert check_model_limits(m, tight, limits={key: bound}).ok
+    assert _jerk_cost(tight) >= _jerk_cost(free) * (1 - 1e-9)

@@ -46,8 +46,9 @@ the trailer's hitch angle ``atan(d1 kappa0)`` with ``kappa0`` the limit of the c
 parallel to it; otherwise the curvature diverges there), speeds 0, and rates such as
 ``delta_dot`` from the next terms. Near a rest at a break point (within ``NEAR_REST`` of the piece) the
 maps are summed from the same series at ``t`` (the direct formulas lose ``eps (width / s)^3``
-to the cancellation there: ``delta_dot`` of 9e6 rad/s 4e-8 s from a rest, a jack-knife angle
-of 1.15 rad for 0.93). Richardson extrapolation (over ``s = h, h/2, h/4, h/8``,
+to the cancellation there: ``delta_dot`` of 9e6 rad/s 4e-8 s from a rest; and an instant so
+near a rest that ``|F'| <= REST_TOL``, taken as a rest itself, gave a jack-knife angle of 1.15
+rad for 0.93). Richardson extrapolation (over ``s = h, h/2, h/4, h/8``,
 ``h = REST_STEP T``, error ``O(h^4)`` plus the maps' round-off near ``F' = 0``) remains only
 where no exact form exists: a map without a CasADi twin (a hand-written ``Model`` such as the
 tests' bicycle may give only the NumPy ``limit_values``), an operation outside the list above,

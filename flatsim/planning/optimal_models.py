@@ -3,13 +3,21 @@
 The construction of :mod:`flatsim.planning.optimal` (one Bernstein polynomial of degree
 ``N`` in ``tau = t / T``; rest and the requested headings at both ends by construction of
 the first and last six control points; a jerk or snap cost, exact by Gauss-Legendre
-quadrature; circular obstacles on a dense grid), with the limits of the model: bounds on the
-magnitude of any state or input by name (``{"v": 0.5, "delta_dot": 0.8}``), imposed on the
-constraint grid through the model's generated CasADi maps ``<model>_flat_to_state`` and
-``<model>_flat_to_input`` (jet rows ``F .. F^(K)``). After the solve the plan is checked
-on a grid ten times denser with :func:`flatsim.planning.models.check_model_limits` (the
-NumPy maps, the model's own limits such as the steering angle included); a violation
-doubles the grid and the margin and solves again.
+quadrature; circular obstacles on a dense grid), with the limits of the model as path
+constraints on the constraint grid (:func:`flatsim.planning.optimal.constraint_grid`), each
+tightened by the margin ``margin`` so that the dense check after the solve passes:
+
+- the model's own geometric limits (``Model.limits``: steering angle, curvature, jack-knife
+  angle, updated by ``limits``) through its generated CasADi map ``<model>_limit_values``
+  (the twin of ``Model.limit_values``);
+- bounds on the magnitude of any state or input by name (``{"v": 0.5, "delta_dot": 0.8}``)
+  through ``<model>_flat_to_state`` and ``<model>_flat_to_input`` (jet rows ``F .. F^(K)``).
+
+After the solve the plan is checked on a grid ten times denser with
+:func:`flatsim.planning.models.check_model_limits` (the NumPy maps, the exact limits at the
+two rests). A violation there can only fall between grid points (or belong to a limit a
+hand-written model gives without a CasADi twin, which is then checked only): the grid and the
+margin are doubled and the plan solved again, from the last solution, up to ``max_attempts``.
 """
 
 from __future__ import annotations
@@ -20,9 +28,9 @@ from collections.abc import Mapping
 import numpy as np
 from numpy.typing import ArrayLike
 
-from flatsim.planning._common import FloatArray, as_pose, check_duration
+from flatsim.planning._common import as_pose, check_duration
 from flatsim.planning.heading_aware import rest_to_rest
-from flatsim.planning.models import Model, check_model_limits, limit_bounds, resolve
+from flatsim.planning.models import Model, check_model_limits, limit_bounds, param_vector, resolve
 from flatsim.planning.optimal import (
     COSTS,
     OBSTACLE_FACTOR,
@@ -35,12 +43,6 @@ from flatsim.planning.optimal import (
     trajectory_from_points,
 )
 from flatsim.planning.trajectory import FlatTrajectory
-
-
-def _param_vector(m: Model, params: Mapping[str, float] | None) -> FloatArray:
-    names = tuple(getattr(m, "param_names", ()))
-    values = dict(getattr(m, "default_params", {}) or {}) | dict(params or {})
-    return np.array([float(values[k]) for k in names])
 
 
 def plan_model(model: str | Model, start: ArrayLike, goal: ArrayLike, duration: float,
@@ -57,8 +59,13 @@ def plan_model(model: str | Model, start: ArrayLike, goal: ArrayLike, duration: 
     params : dict, optional
         Model parameters by ``param_names`` (default ``default_params``).
     limits : mapping, optional
-        Bounds on state or input magnitudes by name, imposed in the optimisation; the model's
-        own ``limits`` (and these) are checked after it.
+        Updates of the model's own ``limits`` (``{"delta_max": 0.2}``) and bounds on state or
+        input magnitudes by name (``{"v": 0.45}``); all are imposed on the constraint grid
+        (``grid`` points, tightened by ``margin``) and checked on a grid ten times denser after
+        the solve.
+    grid, margin, max_attempts : int, float, int
+        Constraint grid size, relative margin, and the solves allowed when the dense check
+        finds a violation between grid points (each doubles ``grid`` and ``margin``).
     obstacles : sequence of (x, y, radius)
     cost : {"jerk", "snap"}
 
@@ -78,7 +85,7 @@ def plan_model(model: str | Model, start: ArrayLike, goal: ArrayLike, duration: 
     names = list(m.state_names) + list(m.input_names)
     imposed = {k: v for k, v in bounds.items() if k in names}
     obs = obstacle_array(obstacles)
-    pvec = _param_vector(m, params)
+    pvec = param_vector(m, params)
     funcs = m.casadi_functions()
     to_state, to_input = funcs[f"{m.name}_flat_to_state"], funcs[f"{m.name}_flat_to_input"]
     K = m.flat_order
@@ -98,8 +105,16 @@ def plan_model(model: str | Model, start: ArrayLike, goal: ArrayLike, duration: 
     Dq = derivative_matrices(N, (xq + 1) / 2, [order])[0]
     jet_sym = ca.SX.sym("jet", K + 1, 2)
     args = [jet_sym, ca.DM(pvec)] if to_state.n_in() > 1 else [jet_sym]
-    point = ca.Function("point", [jet_sym], [ca.vertcat(to_state(*args), to_input(*args))])
+    outs = [to_state(*args), to_input(*args)]
+    lim_fn = funcs.get(f"{m.name}_limit_values")
+    geometric: list[str] = []  # limit_values' outputs (|value|), in Model.limits order
+    if lim_fn is not None and m.limits:
+        geometric = list(m.limits)
+        outs.append(lim_fn(*args[:lim_fn.n_in()]))
+    point = ca.Function("point", [jet_sym], [ca.vertcat(*outs)])
     rows = {k: names.index(k) for k in imposed}
+    squared = {k: len(names) + i for i, k in enumerate(geometric) if k not in rows}
+    imposed |= {k: bounds[k] for k in squared}
     mrg, attempt = margin, 0
     while True:
         attempt += 1
@@ -112,6 +127,8 @@ def plan_model(model: str | Model, start: ArrayLike, goal: ArrayLike, duration: 
             out = point(ca.vertcat(*[J[i, :] for J in jets]))
             for k, row in rows.items():
                 opti.subject_to(opti.bounded(-imposed[k] * (1 - mrg), out[row], imposed[k] * (1 - mrg)))
+            for k, row in squared.items():  # |value|^2: smooth where the value changes sign (|.| is not)
+                opti.subject_to(out[row] ** 2 <= (imposed[k] * (1 - mrg)) ** 2)
         if len(obs):
             tau_obs = np.arange(1, OBSTACLE_FACTOR * grid + 1) / (OBSTACLE_FACTOR * grid + 1)
             pos = ca.mtimes(ca.DM(derivative_matrices(N, tau_obs, [0])[0]), P)
@@ -142,6 +159,7 @@ def plan_model(model: str | Model, start: ArrayLike, goal: ArrayLike, duration: 
         if attempt >= max_attempts:
             worst = report.worst
             raise ValueError(f"limits.{worst[0]}: the optimal plan still reaches {worst[1]:.4g} of its bound after "
-                             f"{max_attempts} attempts (the model's limits not imposed by name are checked only)")
+                             f"{max_attempts} attempts (between the points of a grid of {grid}; a limit without "
+                             "a CasADi twin is checked only)")
         grid, mrg = 2 * grid, max(2 * mrg, 0.005)
         z0 = zs if math.isfinite(float(np.sum(zs))) else z0
