@@ -465,7 +465,8 @@ def _expansion(traj: FlatTrajectory, t0: float, side: float) -> tuple[FloatArray
         offset, c = t0 - b[k + 1], traj.right_coeffs[k]
     deg = traj.degree
     h = side * width / (2 * max(deg, 1))
-    return taylor_shift(c, np.array(offset)) * h ** np.arange(deg + 1), h
+    shifted = taylor_shift(c, np.array(offset)) if offset != 0 else np.array(c, dtype=float)
+    return shifted * h ** np.arange(deg + 1), h
 
 
 def _rest_jet(traj: FlatTrajectory, t0: float, order: int, side: float) -> tuple[list[_Series], int, float]:
@@ -523,14 +524,15 @@ def _rest_series(m: Model, traj: FlatTrajectory, t0: float, side: float, params:
 
 def _series_at(series: list[_Series], u: FloatArray) -> FloatArray:
     """Values ``(len(u), len(series))`` of the series at ``u >= 0`` (the limits at ``u = 0``)."""
-    out = np.zeros((len(u), len(series)))
+    width = max([len(sj.c) for sj in series] + [1])
+    coef = np.zeros((width, len(series)))
+    vals = np.zeros(len(series))
     for j, sj in enumerate(series):
-        if sj.zero:
-            continue
-        with np.errstate(divide="ignore", invalid="ignore", over="ignore"):
-            out[:, j] = u ** float(sj.val) * np.polynomial.polynomial.polyval(u, sj.c)
-        out[u == 0, j] = _limit(sj)
-    return out
+        coef[:len(sj.c), j], vals[j] = sj.c, sj.val
+    with np.errstate(divide="ignore", invalid="ignore", over="ignore"):
+        out = u[:, None] ** vals * np.polynomial.polynomial.polyval(u, coef).T
+    out[u == 0] = [_limit(sj) for sj in series]
+    return np.asarray(out, dtype=float)
 
 
 def _rest_limits(m: Model, traj: FlatTrajectory, t0: float, params: Any, maps: tuple[str, ...]) -> FloatArray | None:
