@@ -53,7 +53,8 @@ rad for 0.93). Richardson extrapolation (over ``s = h, h/2, h/4, h/8``,
 where no exact form exists: a map without a CasADi twin (a hand-written ``Model`` such as the
 tests' bicycle may give only the NumPy ``limit_values``), an operation outside the list above,
 or a limit that is not a power series (a fractional power of ``s``; a plan that does not move
-on that side, whose heading is undetermined and comes out NaN).
+on that side, whose heading is undetermined: the NumPy maps' values come out, NaN where they
+divide by zero, as before).
 """
 
 from __future__ import annotations
