@@ -206,3 +206,33 @@ def test_optimal_plan_imposes_the_geometric_limit(name: str, goal: tuple[float, 
     assert state[[0, -1], :3] == pytest.approx(np.array([[0, 0, 0], goal]), abs=1e-9)
     assert check_model_limits(m, tight, limits={key: bound}).ok
     assert _jerk_cost(tight) >= _jerk_cost(free) * (1 - 1e-9)
+
+
+def test_random_heading_aware_plans_at_rest_against_the_hermite_curvature() -> None:
+    """40 random plans (start up to 50 m from the origin, moves up to 4 m, 0.5-40 s): the path is the
+    cubic Hermite p with p'(0) = m0, p''(0) = 2 (3 d - 2 m0 - m1), p'(1) = m1, p''(1) = 2 (-3 d + m0 + 2 m1)
+    (|m| = |d|, along the headings), so the steering and hitch angles at the rests are atan(L kappa)
+    and atan(d1 kappa) with kappa = p' x p'' / |p'|^3 there, and the headings the requested ones."""
+    rng = np.random.default_rng(5)
+    checked = 0
+    while checked < 40:
+        p0, d = rng.uniform(-50, 50, 2), rng.uniform(-3, 3, 2)
+        th0, th1 = rng.uniform(-math.pi, math.pi, 2)
+        T = float(rng.uniform(0.5, 40))
+        n = float(np.linalg.norm(d))
+        if n < 0.2:
+            continue
+        m0, m1 = n * np.array([math.cos(th0), math.sin(th0)]), n * np.array([math.cos(th1), math.sin(th1)])
+        ends = [(m0, 2 * (3 * d - 2 * m0 - m1)), (m1, 2 * (-3 * d + m0 + 2 * m1))]
+        kappa = np.array([(a[0] * b[1] - a[1] * b[0]) / n**3 for a, b in ends])
+        try:
+            traj = plan_rest_to_rest("car", (*p0, th0), (*(p0 + d), th1), T)
+        except ValueError:  # a near-cusp path the planner refuses
+            continue
+        for name, length in (("car", 0.25), ("trailer", 0.5)):
+            m = models.get(name)
+            assert m.default_params["L" if name == "car" else "d1"] == length
+            state, _ = model_states(m, traj, [0.0, T])
+            assert state[:, -1] == pytest.approx(np.arctan(length * kappa), abs=1e-12)
+            assert np.all(np.abs(wrap_angle(state[:, 2] - [th0, th1])) <= 1e-12)
+        checked += 1
