@@ -137,6 +137,23 @@ def choose(value: Any, choices: Collection[str], where: str, what: str, error: t
     return str(value)
 
 
+def check_params(value: Any, names: Collection[str], where: str, what: str,
+                 error: type[Exception] = ValueError) -> dict[str, float]:
+    """A table of positive numbers keyed by some of ``names`` (a robot model's ``param_names``).
+
+    Raises ``error`` naming the key: ``WHERE.L: must be > 0, got -1``, ``WHERE.Q: unknown
+    parameter of WHAT (known: L)``; returns the values as floats, in the order given.
+    """
+    table = check(value, "table", where, error)
+    out = {}
+    for key, v in table.items():
+        if key not in names:
+            known = ", ".join(names) or "none"
+            raise error(f"{where}.{key}: unknown parameter of {what} (known: {known})")
+        out[str(key)] = check(v, "positive", f"{where}.{key}", error)
+    return out
+
+
 def default_of(cls: type, name: str) -> Any:
     """The default of field ``name`` of dataclass ``cls`` (its factory called), so that a
     parser never restates a default the dataclass declares."""

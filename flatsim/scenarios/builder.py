@@ -9,7 +9,7 @@ from flatsim.scenarios.parse import from_mapping, shipped_mapping
 from flatsim.scenarios.types import Scenario, ScenarioError
 
 #: ``formation()`` keyword overrides that go into the ``[formation]`` table
-FORMATION_KEYS = frozenset({"l_phi", "flatness", "pid", "follow", "models"})
+FORMATION_KEYS = frozenset({"l_phi", "flatness", "pid", "follow", "models", "model_params"})
 #: ``formation()`` keyword overrides that replace top-level scenario fields
 TOP_KEYS = frozenset({"duration", "dt", "record_dt", "name", "params", "leader", "control", "safety_radius", "plant",
                       "perturbations"})
@@ -42,7 +42,10 @@ def formation(
         ``leader``, ``control``, ``safety_radius``, ``plant``, ``perturbations``) or formation
         fields (``l_phi``, ``flatness``, ``pid``, ``follow``: ``"pose"`` or ``"reference"``,
         ``models``: a robot model name for every follower or a list of one per follower,
-        e.g. ``models=["car", "trailer"]`` for a mixed team, simulated by :mod:`flatsim.sim.mixed`).
+        e.g. ``models=["car", "trailer"]`` for a mixed team, simulated by :mod:`flatsim.sim.mixed`;
+        ``model_params``: the models' parameters other than their defaults, by model name for
+        every follower of that model, ``model_params={"car": {"L": 0.3}}``, or a list of one
+        table per follower, ``[{"L": 0.3}, {}]``).
 
     Robots start at rest in formation around the leader's Table 4 start (the shipped
     ``thesis`` scenario supplies everything not given).

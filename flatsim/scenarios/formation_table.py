@@ -15,7 +15,7 @@ import numpy as np
 from flatsim import formations as fm
 from flatsim import thesis
 from flatsim.scenarios.types import FOLLOW_MODES, ScenarioError
-from flatsim.schema import Table, check, choose, default_of
+from flatsim.schema import Table, check, choose, default_of, show
 
 #: follower gains of a formation unless overridden (follower 1 of sections 5.2.2.1-5.2.2.2)
 DEFAULT_FLATNESS: dict[str, float] = dict(thesis.FLATNESS_GAINS["follower1"])
@@ -33,7 +33,9 @@ class Formation:
     of a shape; ``flatness`` and ``pid``: gains of every follower; ``follow``: ``"pose"`` or
     ``"reference"`` for every follower (see :class:`flatsim.scenarios.Follower`); ``models``:
     the robot model of every follower (a name) or of each (a list of ``n_followers`` names;
-    issue 16's mixed teams).
+    issue 16's mixed teams); ``model_params``: model parameters other than the defaults,
+    either by model name for every follower of that model (``{car = {L = 0.3}}``) or one
+    table per follower (a list of ``n_followers`` tables, ``{}`` for the defaults).
     """
 
     n_followers: int
@@ -43,6 +45,7 @@ class Formation:
     l_phi: list[Any] | None = None
     follow: str = "pose"
     models: str | list[str] = "diffdrive"
+    model_params: dict[str, Any] | list[Any] | None = None
 
 
 def expand_formation(f: Table, leader_start: tuple[float, float, float]) -> list[dict[str, Any]]:
@@ -56,11 +59,13 @@ def expand_formation(f: Table, leader_start: tuple[float, float, float]) -> list
     pid = f.get("pid", "any", default=DEFAULT_PID)
     follow = f.choice("follow", FOLLOW_MODES, "follow mode", default_of(Formation, "follow"))
     models = f.get("models", "any", default=default_of(Formation, "models"))
+    raw_params = f.get("model_params", "any", default=default_of(Formation, "model_params"))
     f.done()
     if isinstance(models, str):
         models = [models] * n
     if not isinstance(models, list) or len(models) != n:
         raise f.fail("models", f"expected a model name or a list of {n} names (one per follower), got {models!r}")
+    per_follower = _model_params(f, raw_params, models)
     par = _parents(f, topology, n)
     if l_phi is not None:
         lp = np.array(_pairs(f, "l_phi", l_phi, n, "pairs [l, phi]"))
@@ -81,9 +86,33 @@ def expand_formation(f: Table, leader_start: tuple[float, float, float]) -> list
     return [
         {"name": names[i], "l": float(lp[i - 1, 0]), "phi": float(lp[i - 1, 1]),
          "start": [float(v) for v in starts[i - 1]], "parent": names[par[i - 1]], "flatness": flat, "pid": pid,
-         "follow": follow, **({"model": models[i - 1]} if models[i - 1] != "diffdrive" else {})}
+         "follow": follow, **({"model": models[i - 1]} if models[i - 1] != "diffdrive" else {}),
+         **({"params": per_follower[i - 1]} if per_follower[i - 1] else {})}
         for i in range(1, n + 1)
     ]
+
+
+def _model_params(f: Table, raw: Any, models: list[Any]) -> list[dict[str, float]]:
+    """Each follower's model parameters from ``model_params``: a table by model name, or a list
+    of one table per follower (checked by :func:`flatsim.scenarios.parse.model_params`)."""
+    from flatsim.scenarios.parse import model_params  # parse imports this module
+
+    where = f"{f.where}.model_params"
+    if raw is None:
+        return [{} for _ in models]
+    if isinstance(raw, list):
+        if len(raw) != len(models):
+            raise ScenarioError(f"{where}: expected {len(models)} tables (one per follower), got {len(raw)}")
+        return [model_params(p, str(m), f"{where}[{i}]") for i, (p, m) in enumerate(zip(raw, models, strict=True))]
+    if not isinstance(raw, dict):
+        raise ScenarioError(f"{where}: expected a table by model name or a list of {len(models)} tables, got "
+                            f"{show(raw)}")
+    for name in raw:
+        if name not in models:
+            known = ", ".join(sorted(set(models)))
+            raise ScenarioError(f"{where}.{name}: no follower has this model (models: {known})")
+    by_model = {name: model_params(p, name, f"{where}.{name}") for name, p in raw.items()}
+    return [dict(by_model.get(m, {})) for m in models]
 
 
 def _parents(f: Table, topology: Any, n: int) -> list[int]:

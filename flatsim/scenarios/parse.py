@@ -38,6 +38,7 @@ from flatsim.schema import (
     Table,
     check,
     check_name,
+    check_params,
     default_of,
     is_number,
     name_from,
@@ -135,8 +136,9 @@ def _followers(top: Table, leader: Leader, controllers: tuple[str, ...]) -> tupl
     for i, item in enumerate(raw):
         t = Table(item, f"{top.where}.followers[{i}]", ScenarioError)
         robot_model = t.choice("model", known_models, "robot model", default_of(Follower, "model"))
+        name = check_name(t.get("name", "any", default=f"follower{i + 1}"), f"{t.where}.name", ScenarioError)
         followers.append(Follower(
-            name=check_name(t.get("name", "any", default=f"follower{i + 1}"), f"{t.where}.name", ScenarioError),
+            name=name,
             l=t.get("l", "positive", required=True),
             phi=t.get("phi", "number", required=True),
             start=t.get("start", "pose", required=True),
@@ -146,6 +148,8 @@ def _followers(top: Table, leader: Leader, controllers: tuple[str, ...]) -> tupl
             follow=t.choice("follow", FOLLOW_MODES, "follow mode", follow),
             model=robot_model,
             poles=_poles(t, robot_model),
+            params=model_params(t.get("params", "any", default={}), robot_model,
+                                f"{top.where}.followers.{name}.params"),
         ))
         t.done()
     _check_names(followers)
@@ -163,6 +167,19 @@ def _poles(t: Table, robot_model: str) -> tuple[float, ...]:
         if len(raw) != r:
             raise t.fail("poles", f"model {robot_model!r} has relative degree {r}: give {r} poles, got {len(raw)}")
     return tuple(float(p) for p in raw)
+
+
+def model_params(raw: Any, robot_model: str, where: str) -> dict[str, float]:
+    """A robot model's parameters (``params = { L = 0.3 }``): keys of ``param_names``, positive numbers.
+
+    ``where`` names the table in messages (``scenario.followers.car1.params``); the
+    differential drive has none here (its Table 3 parameters are the scenario's ``[params]``).
+    """
+    if raw == {}:
+        return {}
+    names = planning_models.resolve(robot_model).param_names
+    what = f"model {robot_model!r}" + ("; Table 3's are the scenario's [params]" if robot_model == "diffdrive" else "")
+    return check_params(raw, names, where, what, ScenarioError)
 
 
 def _check_names(followers: list[Follower]) -> None:

@@ -79,7 +79,7 @@ def _follower(f: Follower) -> list[str]:
     items: list[tuple[str, Any]] = [("name", f.name), ("l", f.l), ("phi", f.phi), ("start", f.start),
                                     ("parent", f.parent), ("follow", f.follow)]
     items += [(g, getattr(f, g)) for g in ("flatness", "pid") if getattr(f, g)]
-    items += [(k, getattr(f, k)) for k in ("model", "poles") if getattr(f, k) != default_of(Follower, k)]
+    items += [(k, getattr(f, k)) for k in ("model", "poles", "params") if getattr(f, k) != default_of(Follower, k)]
     return _lines(items)
 
 

@@ -53,6 +53,10 @@ class Follower:
     #: poles of the flat-output error dynamics of a mixed-team follower (``relative_degree`` of
     #: them, negative; empty: :func:`flatsim.sim.mixed.default_poles`)
     poles: tuple[float, ...] = ()
+    #: the robot model's parameters that differ from its defaults (keys of
+    #: ``flatsim.models.get(model).param_names``, positive numbers; ``{}``: the model's defaults).
+    #: The differential drive's Table 3 parameters are the scenario's ``params``, not these.
+    params: dict[str, float] = field(default_factory=dict)
 
 
 #: what a follower's reference is built on (see :class:`Follower`)

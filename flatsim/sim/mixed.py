@@ -362,11 +362,12 @@ def run_scenario(sc: Scenario) -> Result:
                              f"(got {f.parent!r})")
         mods[f.name] = mod = resolve(f.model)
         followers.append(Follower(f.name, f.model, (f.l, f.phi), f.poles or default_poles(mod.relative_degree),
-                                  tuple(_start_at_pose(mod, f.start, None))))
+                                  tuple(_start_at_pose(mod, f.start, f.params))))
     plan = plan_for(sc)
     x0 = [*sc.leader.start, 0.0]
+    params = {f.name: f.params for f in sc.followers}
     team = simulate_team(plan, followers, leader_gains=sc.leader.flatness or None, leader_x0=x0,
-                         duration=sc.duration, dt=sc.dt, epsilon=sc.epsilon)
+                         duration=sc.duration, dt=sc.dt, epsilon=sc.epsilon, params=params)
     every = sc.record_every
     t = team.time[::every]
     states: dict[str, Any] = {"flatness": {}}
@@ -382,7 +383,9 @@ def run_scenario(sc: Scenario) -> Result:
     for robot, arr in states["flatness"].items():
         states.setdefault(robot, arr)
     result.metrics = team_metrics(result)
-    result.metrics["mixed"] = {"models": team.models}
+    result.metrics["mixed"] = {"models": team.models,
+                               "params": {f.name: {**getattr(mods[f.name], "default_params", {}), **f.params}
+                                          for f in sc.followers}}
     result.metrics["warnings"] = []
     return result
 
@@ -396,11 +399,14 @@ def report_lines(metrics: Mapping[str, Any]) -> list[str]:
     robots = metrics.get("controllers", {}).get("flatness", {})
     lines = ["## Mixed team", "",
              "Each robot tracks with its own model's decoupling map (`flatsim/sim/mixed.py`, docs/SCENARIOS.md).", "",
-             "| robot | model | final distance error (m) | final bearing error (rad) |", "|---|---|---|---|"]
+             "| robot | model | parameters | final distance error (m) | final bearing error (rad) |",
+             "|---|---|---|---|---|"]
+    params = mixed_info.get("params", {})
     for name, kind in mixed_info["models"].items():
         entry = robots.get(name, {})
         dist = entry.get("distance_error", {}).get("final")
         bear = entry.get("bearing_error", {}).get("final")
         cells = ["-" if v is None else f"{v:.3g}" for v in (dist, bear)]
-        lines.append(f"| {name} | {kind} | {cells[0]} | {cells[1]} |")
+        given = ", ".join(f"{k} = {v:g}" for k, v in params.get(name, {}).items()) or "-"
+        lines.append(f"| {name} | {kind} | {given} | {cells[0]} | {cells[1]} |")
     return [*lines, ""]
