@@ -28,6 +28,7 @@ from flatsim.backend import NumpyBackend
 from flatsim.integrate import rk4, rk4_stages
 from flatsim.model import FloatArray
 from flatsim.planning.models import Model, resolve
+from flatsim.sim.closed_loop import RK4_STABLE, RUNAWAY, DivergenceError
 
 if TYPE_CHECKING:
     from flatsim.planning import FlatTrajectory
@@ -191,7 +192,7 @@ def _leader_rows(plan: FlatTrajectory, t: float) -> FloatArray:
 def simulate_team(plan: FlatTrajectory, followers: Sequence[Follower], *,
                   leader_gains: Mapping[str, float] | None = None, leader_x0: npt.ArrayLike | None = None,
                   duration: float | None = None, dt: float = 0.01, epsilon: float = 0.01,
-                  params: Mapping[str, Any] | None = None) -> TeamRun:
+                  params: Mapping[str, Any] | None = None, check_diverged: bool = True) -> TeamRun:
     """Simulate a differential-drive leader on ``plan`` and followers of any model (RK4, step ``dt``).
 
     The leader runs :func:`flatsim.control.flatness_law` (eqs 49-56, ``leader_gains`` by
@@ -203,6 +204,10 @@ def simulate_team(plan: FlatTrajectory, followers: Sequence[Follower], *,
     holds ``F'''``). A follower without ``x0`` starts on its reference at rest
     (``Model.flat_to_state`` of the reference at ``t = 0`` moved by ``1e-3`` s to leave the rest).
     ``params`` maps follower names to their model parameters (defaults otherwise).
+
+    Raises :class:`~flatsim.sim.closed_loop.DivergenceError` at the first step where a state is
+    non-finite or a position beyond :data:`~flatsim.sim.closed_loop.RUNAWAY` (one line naming the
+    robot, the time and the likely cause); ``check_diverged=False`` integrates on regardless.
     """
     B = NumpyBackend()
     gains = dict(leader_gains or {"rho0_x": 6.0, "rho1_x": 5.0, "rho0_y": 6.0, "rho1_y": 5.0})
@@ -265,12 +270,17 @@ def simulate_team(plan: FlatTrajectory, followers: Sequence[Follower], *,
     times = np.arange(0.0, T + dt / 2, dt)
     hist = np.empty((len(times), int(offsets[-1])))
     hist[0] = np.concatenate([xl0, *x0s])
+    xy = np.concatenate([[0, 1], *[[o, o + 1] for o in offsets[:-1]]]).astype(int)  # every robot's x, y
     recorded = []  # RK4's first stage at each step: the rate at (t_k, x_k) and its records
-    for k in range(len(times) - 1):
-        h = float(times[k + 1] - times[k])
-        t_k = float(times[k])
-        hist[k + 1], (_, *rec) = rk4_stages(rate, hist[k], h, t_k, t_k + h / 2, t_k + h)
-        recorded.append(rec)
+    with np.errstate(all="ignore"):  # a step that goes non-finite is reported below, by robot and time
+        for k in range(len(times) - 1):
+            h = float(times[k + 1] - times[k])
+            t_k = float(times[k])
+            hist[k + 1], (_, *rec) = rk4_stages(rate, hist[k], h, t_k, t_k + h / 2, t_k + h)
+            recorded.append(rec)
+            if check_diverged and not (np.isfinite(hist[k + 1]).all() and (np.abs(hist[k + 1, xy]) <= RUNAWAY).all()):
+                _diverged(hist[k + 1], offsets, ["leader", *[f.name for f in followers]], float(times[k + 1]), dt,
+                          _fastest_pole(gains, followers))
     recorded.append(list(rate(hist[-1], float(times[-1])))[1:])
     ref_hist = [[r[0][i] for r in recorded] for i in range(len(followers))]
     in_hist = [[r[1][i] for r in recorded] for i in range(len(followers) + 1)]
@@ -289,6 +299,28 @@ def simulate_team(plan: FlatTrajectory, followers: Sequence[Follower], *,
         names[f.name] = mod.name
         l_phi[f.name] = model.formation_measure(hist[:, :3], positions[f.name])
     return TeamRun(times, names, states, positions, references, hist[:, :3].copy(), l_phi, inputs)
+
+
+def _fastest_pole(leader_gains: Mapping[str, float], followers: Sequence[Follower]) -> float:
+    """The largest ``|pole|`` (1/s) of the team: the leader's ``s^2 + rho1 s + rho0`` (eqs 55-56) per
+    axis and every follower's ``poles``."""
+    roots = [np.roots([1.0, leader_gains[f"rho1_{a}"], leader_gains[f"rho0_{a}"]]) for a in "xy"]
+    return float(max(np.max(np.abs(np.concatenate(roots))), *(abs(p) for f in followers for p in f.poles)))
+
+
+def _diverged(X: FloatArray, offsets: npt.NDArray[np.int_], names: Sequence[str], t: float, dt: float,
+              pole: float) -> None:
+    """Raise :class:`~flatsim.sim.closed_loop.DivergenceError` naming the first robot whose state at
+    ``t`` is non-finite or beyond :data:`~flatsim.sim.closed_loop.RUNAWAY` (the message of
+    :func:`flatsim.sim.closed_loop.check_divergence`, with the team's poles)."""
+    bad = [(name, X[offsets[i - 1] if i else 0:offsets[i]]) for i, name in enumerate(names)]
+    name, x = next((n, x) for n, x in bad if not (np.isfinite(x).all() and (np.abs(x[:2]) <= RUNAWAY).all()))
+    what = "non-finite state" if not np.isfinite(x).all() else f"position beyond {RUNAWAY:g} m"
+    dt_max = RK4_STABLE / pole
+    cause = (f"the step dt = {dt:g} s exceeds RK4's stable limit {dt_max:.3g} s for the fastest pole (about "
+             f"{pole:.3g} 1/s): lower dt") if dt > dt_max else \
+        f"a step too coarse for the decoupling near rest, or an unstable closed loop (dt = {dt:g} s): lower dt"
+    raise DivergenceError(f"run diverged: flatness/{name} has a {what} at t = {t:.4g} s; likely cause: {cause}")
 
 
 def _start_on_reference(mod: Model, R: FloatArray, params: Any) -> FloatArray:
@@ -333,7 +365,7 @@ def _heading_speed(mod: Model, states: FloatArray, positions: FloatArray, dt: fl
     return np.column_stack([theta, v])
 
 
-def run_scenario(sc: Scenario) -> Result:
+def run_scenario(sc: Scenario, check_diverged: bool = True) -> Result:
     """A scenario with robots other than the differential drive, as a runner ``Result``.
 
     Called by :func:`flatsim.sim.run` when any follower's ``model`` is not ``"diffdrive"``:
@@ -367,7 +399,8 @@ def run_scenario(sc: Scenario) -> Result:
     x0 = [*sc.leader.start, 0.0]
     params = {f.name: f.params for f in sc.followers}
     team = simulate_team(plan, followers, leader_gains=sc.leader.flatness or None, leader_x0=x0,
-                         duration=sc.duration, dt=sc.dt, epsilon=sc.epsilon, params=params)
+                         duration=sc.duration, dt=sc.dt, epsilon=sc.epsilon, params=params,
+                         check_diverged=check_diverged)
     every = sc.record_every
     t = team.time[::every]
     states: dict[str, Any] = {"flatness": {}}

@@ -101,7 +101,8 @@ def run(scenario: Scenario | str, backend: str = "casadi", compiled: bool | None
         per controller themselves (sweeps).
 
     ``result.metrics["warnings"]`` lists one-line warnings (:func:`chain_warnings`,
-    :func:`step_warnings`). Raises :class:`DivergenceError` (a ``RuntimeError``) when a state
+    :func:`step_warnings`), for mixed teams (:func:`flatsim.sim.mixed.run_scenario`) too.
+    Raises :class:`DivergenceError` (a ``RuntimeError``) when a state
     becomes non-finite or runs away (:func:`flatsim.sim.closed_loop.check_divergence`).
     """
     sc = load_scenario(scenario) if isinstance(scenario, str) else scenario
@@ -109,7 +110,12 @@ def run(scenario: Scenario | str, backend: str = "casadi", compiled: bool | None
         raise ValueError(f"backend: unknown backend {backend!r} (expected one of {BACKENDS})")
     if any(f.model != "diffdrive" for f in sc.followers):  # issue 16: a mixed team (flatsim/sim/mixed.py)
         from flatsim.sim.mixed import run_scenario
-        return run_scenario(sc)
+        result = run_scenario(sc, check_diverged)  # raises DivergenceError itself, at the first bad step
+        mixed_warnings = chain_warnings(result)
+        if check_step:
+            mixed_warnings += step_warnings(result, backend, compiled)
+        result.metrics["warnings"] = mixed_warnings
+        return result
     loop = ClosedLoop.of(sc)
     team = loop.team
     plan = plan_for(sc)
