@@ -16,6 +16,7 @@
 from __future__ import annotations
 
 import inspect
+import math
 from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass
 from typing import TYPE_CHECKING, Any
@@ -159,8 +160,9 @@ def track(m: str | Model, reference: Callable[[float], FloatArray] | FlatTraject
 class TeamRun:
     """A mixed-team run: ``time`` ``(n,)``; per robot its ``model`` name, ``state`` ``(n, n_x)``,
     flat output ``position`` ``(n, 2)``, ``reference`` position ``(n, 2)``; the leader's pose
-    ``(n, 3)``; per follower the measured ``l_phi`` ``(n, 2)`` to the leader (eq 27 as the
-    toolkit measures it, ``flatsim.model.formation_measure``)."""
+    ``(n, 3)``; per follower the measured ``l_phi`` ``(n, 2)`` to its parent (eq 27 as the
+    toolkit measures it, ``flatsim.model.formation_measure``, on the parent's flat output and
+    ``theta``)."""
 
     time: FloatArray
     models: dict[str, str]
@@ -175,18 +177,134 @@ class TeamRun:
 
 @dataclass(frozen=True)
 class Follower:
-    """A follower of a mixed team: name, model, desired ``(l, phi)`` to the leader, poles, initial state."""
+    """A follower of a mixed team: name, model, desired ``(l, phi)`` to its ``parent`` (the leader or
+    an earlier follower), poles, initial state."""
 
     name: str
     model: str | Model
     l_phi: tuple[float, float]
     poles: tuple[float, ...]
     x0: tuple[float, ...] | None = None
+    parent: str = "leader"
 
 
-def _leader_rows(plan: FlatTrajectory, t: float) -> FloatArray:
-    rows: FloatArray = plan.eval([min(t, plan.duration)], order=4)[0]
+#: the highest derivative of the leader's plan a mixed team may use; a follower of a follower
+#: needs one more than its parent's children (see :func:`simulate_team`), so this bounds a chain
+MAX_JET_ORDER = 12
+
+
+def _leader_rows(plan: FlatTrajectory, t: float, order: int = 4) -> FloatArray:
+    rows: FloatArray = plan.eval([min(t, plan.duration)], order=order)[0]
     return rows
+
+
+def formation_rows(flat: FloatArray, heading: FloatArray, l_phi: FloatArray, k: int) -> FloatArray:
+    """Rows ``0..k-1`` ``(k, 2)`` of the formation reference (eqs 28-30) ``p_ref = p - l e^(i (phi + theta))``
+    from a parent's flat rows and heading rows ``0..k-1`` (``k >= 3``).
+
+    Rows 0-3 are the generated eqs 28-30 (:func:`flatsim.model.formation_reference`); rows 4 and
+    above differentiate ``u = e^(i (phi + theta))`` by Leibniz' rule on ``u' = i theta' u``:
+    ``u^(m+1) = sum_j C(m, j) i theta^(j+1) u^(m-j)``.
+    """
+    head = model.formation_reference(flat[:min(k, 4)], heading[:min(k, 4)], l_phi)
+    if k <= 4:
+        return head
+    return np.concatenate([head, _formation_rows_recursive(flat, heading, l_phi, k)[4:]])
+
+
+def _formation_rows_recursive(flat: FloatArray, heading: FloatArray, l_phi: FloatArray, k: int) -> FloatArray:
+    """Every row ``0..k-1`` of :func:`formation_rows` by the Leibniz recursion (complex plane)."""
+    u = [np.exp(1j * (l_phi[1] + heading[0]))]
+    for m in range(k - 1):
+        u.append(sum(math.comb(m, j) * 1j * heading[j + 1] * u[m - j] for j in range(m + 1)))
+    p = flat[:k, 0] + 1j * flat[:k, 1] - l_phi[0] * np.array(u)
+    return np.column_stack([p.real, p.imag])
+
+
+def heading_rows(flat: FloatArray, theta: float, k: int, epsilon: float) -> FloatArray:
+    """``[theta, theta', .., theta^(k-1)]`` of a path with flat rows ``F..F^(k)`` (the direction of ``F'``).
+
+    With ``z = F'`` in the complex plane, ``q = z'/z`` has ``Im q = theta'`` (and ``Re q = |z|'/|z|``);
+    ``z q = z'`` differentiated by Leibniz' rule gives ``q^(m) = (z^(m+1) - sum_(j<m) C(m, j) z^(m-j)
+    q^(j)) / z``, so ``theta^(m+1) = Im q^(m)``. ``1/z`` is ``conj(z) / (|z|^2 + epsilon^2)``, the rest
+    regularisation of eq 38 (exact for ``|F'| >> epsilon``). Row 0 is ``theta``, the heading of the
+    body carrying the flat output (its ``theta`` state), which ``F'`` does not give at rest.
+    """
+    z = flat[1:k + 1, 0] + 1j * flat[1:k + 1, 1]
+    inv = np.conj(z[0]) / (abs(z[0]) ** 2 + epsilon**2)
+    q: list[complex] = []
+    for m in range(k - 1):
+        q.append((z[m + 1] - sum(math.comb(m, j) * z[m - j] * q[j] for j in range(m))) * inv)
+    return np.array([theta, *(v.imag for v in q)])
+
+
+def tracked_flat_rows(mod: Model, x: FloatArray, R: FloatArray, gains: FloatArray, params: Any,
+                      rows: int) -> FloatArray:
+    """Flat rows ``F..F^(rows-1)`` of a robot in tracking state ``x`` on reference rows ``R`` (at least ``rows``).
+
+    Rows ``0..r-1`` are ``Model.state_to_jet``; above, the error ``e = F_ref - F`` of the decoupled
+    loop obeys ``e^(r) = -sum_k k_k e^(k)`` (the poles' ODE), hence so does each derivative of it:
+    ``e^(n) = -sum_k k_k e^(n-r+k)`` for ``n >= r``, and ``F^(n) = F_ref^(n) - e^(n)``. Row ``r`` is
+    the ``w`` :func:`tracking_inputs` applies; the rows are exact where ``F^(r) = w`` is (decoupling
+    away from rest, ``|speed| >> epsilon``).
+    """
+    r = mod.relative_degree
+    e = list(R[:r] - np.asarray(mod.state_to_jet(x, params), dtype=float))
+    for n in range(r, rows):
+        e.append(-sum(gains[:, k] * e[n - r + k] for k in range(r)))
+    out: FloatArray = R[:rows] - np.array(e[:rows])
+    return out
+
+
+def _leader_jets(jet: FloatArray, hj: FloatArray, plan_rows: FloatArray, gains: Mapping[str, float], order: int,
+                 epsilon: float) -> tuple[FloatArray, FloatArray]:
+    """The leader's broadcast (flat and heading rows 0-3) extended to flat rows ``0..order + 1`` and
+    heading rows ``0..order``: its error ``e = P - F`` on the plan ``P`` obeys eqs 55-56,
+    ``e'' = -rho1 e' - rho0 e`` per axis, so ``e^(n) = -rho1 e^(n-1) - rho0 e^(n-2)`` from the
+    broadcast's rows 2 and 3 on; heading rows 4 and above from :func:`heading_rows`."""
+    k0 = np.array([gains["rho0_x"], gains["rho0_y"]])
+    k1 = np.array([gains["rho1_x"], gains["rho1_y"]])
+    e = list(plan_rows[:4] - jet)
+    for _ in range(4, order + 2):
+        e.append(-k1 * e[-1] - k0 * e[-2])
+    flat = plan_rows[:order + 2] - np.array(e)
+    return flat, np.concatenate([hj, heading_rows(flat, float(hj[0]), order + 1, epsilon)[4:]])
+
+
+def _orders(followers: Sequence[Follower], mods: Sequence[Model]) -> tuple[list[int], int]:
+    """``N_i`` (follower ``i``'s reference needs rows ``0..N_i``) and the leader's ``M`` (its children's
+    largest ``N``). A child's reference rows ``0..N_c`` take its parent's flat and heading rows
+    ``0..N_c``; heading row ``N_c`` takes flat row ``N_c + 1``, so ``N_p = max(r_p, 1 + max_c N_c)``."""
+    need = [mod.relative_degree for mod in mods]
+    index = {f.name: i for i, f in enumerate(followers)}
+    lead = 0
+    for i in reversed(range(len(followers))):  # children come after their parents
+        if followers[i].parent == "leader":
+            lead = max(lead, need[i])
+        else:
+            j = index[followers[i].parent]
+            need[j] = max(need[j], need[i] + 1)
+    return need, lead
+
+
+def _check_parents(followers: Sequence[Follower], mods: Sequence[Model]) -> None:
+    """Each parent the leader or an earlier follower; the leader's plan rows a chain needs within
+    :data:`MAX_JET_ORDER` (a follower of relative degree ``r`` at depth ``d`` needs rows up to ``r + d``)."""
+    depth = {"leader": 0}
+    for f, mod in zip(followers, mods, strict=True):
+        if f.parent not in depth:
+            raise ValueError(f"followers.{f.name}.parent: {f.parent!r} is not the leader or an earlier follower")
+        depth[f.name] = d = depth[f.parent] + 1
+        if mod.relative_degree + d > MAX_JET_ORDER:
+            raise ValueError(f"followers.{f.name}.parent: at depth {d} a model of relative degree "
+                             f"{mod.relative_degree} needs the leader plan's derivatives up to order "
+                             f"{mod.relative_degree + d} > {MAX_JET_ORDER}; follow a robot nearer the leader")
+
+
+def _theta(mod: Model, x: FloatArray, flat: FloatArray) -> float:
+    """The heading of the body carrying the flat output: the ``theta`` state, else the direction of ``F'``."""
+    names = list(mod.state_names)
+    return float(x[names.index("theta")]) if "theta" in names else math.atan2(flat[1, 1], flat[1, 0])
 
 
 def simulate_team(plan: FlatTrajectory, followers: Sequence[Follower], *,
@@ -198,14 +316,22 @@ def simulate_team(plan: FlatTrajectory, followers: Sequence[Follower], *,
     The leader runs :func:`flatsim.control.flatness_law` (eqs 49-56, ``leader_gains`` by
     :data:`flatsim.control.FLAT_GAINS` name, default rho0 = 6, rho1 = 5) on the extended
     kinematic model (eq 37), state ``[x, y, theta, v]``. Each follower tracks the formation
-    reference (eqs 28-30, ``flatsim.model.formation_reference``) of the leader's broadcast
-    (flat jet ``F..F'''`` and heading jet, :func:`flatsim.control.broadcast`) with its
-    ``(l, phi)``, through :func:`tracking_inputs` (relative degree at most 3: the broadcast
-    holds ``F'''``). A follower without ``x0`` starts on its reference at rest
-    (``Model.flat_to_state`` of the reference at ``t = 0`` moved by ``1e-3`` s to leave the rest).
-    ``params`` maps follower names to their model parameters (defaults otherwise).
+    reference (eqs 28-30, :func:`formation_rows`) of its parent's broadcast with its ``(l, phi)``,
+    through :func:`tracking_inputs`. The leader broadcasts its flat jet ``F..F'''`` and heading
+    jet (:func:`flatsim.control.broadcast`); a follower that is a parent broadcasts its flat rows
+    (:func:`tracked_flat_rows`: ``Model.state_to_jet``, the ``w`` it applies, and above that the
+    derivatives its error ODE implies) and their heading rows (:func:`heading_rows`). A child of
+    relative degree ``r`` needs rows ``0..r`` of its reference, so its parent's flat and heading
+    rows ``0..r``, hence the parent's own reference to one order more: each level of a chain
+    adds one derivative, down to the leader's plan (the leader's rows above 3 from its error ODE,
+    :func:`_leader_jets`), at most :data:`MAX_JET_ORDER`. A follower without ``x0`` starts on its
+    reference at rest (``Model.flat_to_state`` of the reference at ``t = 0`` nudged to leave the
+    rest). ``params`` maps follower names to their model parameters (defaults otherwise).
+    ``TeamRun.l_phi`` is measured to each follower's parent (its flat output and ``theta``).
 
-    Raises :class:`~flatsim.sim.closed_loop.DivergenceError` at the first step where a state is
+    Raises ``ValueError`` naming ``followers.NAME.poles`` or ``followers.NAME.parent`` (not the
+    leader or an earlier follower; a chain too deep for :data:`MAX_JET_ORDER`), and
+    :class:`~flatsim.sim.closed_loop.DivergenceError` at the first step where a state is
     non-finite or a position beyond :data:`~flatsim.sim.closed_loop.RUNAWAY` (one line naming the
     robot, the time and the likely cause); ``check_diverged=False`` integrates on regardless.
     """
@@ -214,62 +340,72 @@ def simulate_team(plan: FlatTrajectory, followers: Sequence[Follower], *,
     T = plan.duration if duration is None else float(duration)
     mods = [resolve(f.model) for f in followers]
     for f, mod in zip(followers, mods, strict=True):
-        if mod.relative_degree > 3:
-            raise ValueError(f"followers.{f.name}.model: relative degree {mod.relative_degree} > 3 needs the "
-                             "leader's snap, which the broadcast does not carry")
         if len(f.poles) != mod.relative_degree:
             raise ValueError(f"followers.{f.name}.poles: model {mod.name} needs {mod.relative_degree} poles")
+    _check_parents(followers, mods)
+    need, lead = _orders(followers, mods)
+    parents = {f.parent for f in followers}
     fgains = [np.stack([gains_from_poles(f.poles)] * 2) for f in followers]
     fparams = [(params or {}).get(f.name) for f in followers]
+    lphis = [np.asarray(f.l_phi, dtype=float) for f in followers]
+    # rows of each reference: a leader's child takes the broadcast's four as it is, a follower's child r + 1
+    rows = [max(4, need[i] + 1) if f.parent == "leader" else need[i] + 1 for i, f in enumerate(followers)]
     sizes = [len(getattr(mod, "tracking_state_names", mod.state_names)) for mod in mods]
     offsets = np.concatenate([[4], 4 + np.cumsum(sizes)]).astype(int)
     g = {k: np.array([v]) for k, v in gains.items()}
     eps = np.array([epsilon])
 
     def leader(t: float, xl: FloatArray) -> tuple[FloatArray, FloatArray, FloatArray]:
-        rows = _leader_rows(plan, t)
-        ref = [[rows[k, :1], rows[k, 1:]] for k in range(5)]
+        plan_rows = _leader_rows(plan, t, max(4, lead + 1))
+        ref = [[plan_rows[k, :1], plan_rows[k, 1:]] for k in range(5)]
         pose = [xl[:1], xl[1:2], xl[2:3]]
         out = control.flatness_law(B, pose, xl[3:4], ref, g, eps)
         flat, heading = control.broadcast(B, pose, xl[3:4], out.u_bar, out.omega, out.u_bar_dot, out.omega_dot,
                                           out.omega_ddot)
         jet = np.array([[float(a[0]), float(b[0])] for a, b in flat])
         hj = np.array([float(h[0]) for h in heading])
+        if lead > 3:
+            jet, hj = _leader_jets(jet, hj, plan_rows, gains, lead, epsilon)
         rate = model.kin_dynamics(xl, [float(out.u_bar[0]), float(out.omega[0])])  # eq 37, generated
         return rate, jet, hj
 
-    def refs(jet: FloatArray, hj: FloatArray) -> list[FloatArray]:
-        return [model.formation_reference(jet, hj, np.asarray(f.l_phi, dtype=float)) for f in followers]
-
-    def rate(X: FloatArray, t: float) -> tuple[FloatArray, list[FloatArray], list[FloatArray]]:
+    def rate(X: FloatArray, t: float, start: Callable[[int, FloatArray], FloatArray] | None = None
+             ) -> tuple[FloatArray, list[FloatArray], list[FloatArray]]:
         """The team's rate, with what is recorded at ``t``: each follower's reference position and
-        every robot's applied inputs (the leader's ``[v, omega]``, each follower's model inputs)."""
+        every robot's applied inputs (the leader's ``[v, omega]``, each follower's model inputs).
+        ``start(i, reference)`` sets follower ``i``'s state first (the initial state, parents first)."""
         lrate, jet, hj = leader(t, X[:4])
+        flats, heads = {"leader": jet}, {"leader": hj}
         out, ref_pos, applied = [lrate], [], [np.array([X[3], lrate[2]])]
-        for i, (mod, R) in enumerate(zip(mods, refs(jet, hj), strict=True)):
+        for i, (f, mod) in enumerate(zip(followers, mods, strict=True)):
+            R = formation_rows(flats[f.parent], heads[f.parent], lphis[i], rows[i])
+            if start is not None:
+                X[offsets[i]:offsets[i + 1]] = start(i, R)
             x = X[offsets[i]:offsets[i + 1]]
             u = tracking_inputs(mod, x, R, fgains[i], fparams[i], epsilon)
+            if f.name in parents:
+                flats[f.name] = F = tracked_flat_rows(mod, x, R, fgains[i], fparams[i], need[i] + 1)
+                heads[f.name] = heading_rows(F, _theta(mod, x, F), need[i], epsilon)
             out.append(tracking_rate(mod, x, u, fparams[i]))
             ref_pos.append(R[0])
             applied.append(plant_inputs(mod, x, u, fparams[i]))
         return np.concatenate(out), ref_pos, applied
 
-    rows0 = _leader_rows(plan, 0.0)
     if leader_x0 is None:
         st, _ = plan.states([0.0])
+        rows0 = _leader_rows(plan, 0.0)
         xl0 = np.array([rows0[0, 0], rows0[0, 1], st[0, 2], 0.0])
     else:
         xl0 = np.asarray(leader_x0, dtype=float)
-    _, jet0, hj0 = leader(0.0, xl0)
-    x0s = []
-    for f, mod, R, p in zip(followers, mods, refs(jet0, hj0), fparams, strict=True):
-        if f.x0 is not None:
-            x0s.append(np.asarray(f.x0, dtype=float))
-            continue
-        x0s.append(_start_on_reference(mod, R, p))
+
+    def start(i: int, R: FloatArray) -> FloatArray:
+        given = followers[i].x0
+        return np.asarray(given, dtype=float) if given is not None else _start_on_reference(mods[i], R, fparams[i])
+
     times = np.arange(0.0, T + dt / 2, dt)
     hist = np.empty((len(times), int(offsets[-1])))
-    hist[0] = np.concatenate([xl0, *x0s])
+    hist[0, :4] = xl0
+    rate(hist[0], 0.0, start)
     xy = np.concatenate([[0, 1], *[[o, o + 1] for o in offsets[:-1]]]).astype(int)  # every robot's x, y
     recorded = []  # RK4's first stage at each step: the rate at (t_k, x_k) and its records
     with np.errstate(all="ignore"):  # a step that goes non-finite is reported below, by robot and time
@@ -286,6 +422,7 @@ def simulate_team(plan: FlatTrajectory, followers: Sequence[Follower], *,
     in_hist = [[r[1][i] for r in recorded] for i in range(len(followers) + 1)]
     states = {"leader": hist[:, :4]}
     positions = {"leader": hist[:, :2]}
+    poses = {"leader": hist[:, :3]}
     references = {"leader": plan.eval(np.minimum(times, plan.duration), order=0)[:, 0]}
     names = {"leader": "diffdrive"}
     l_phi: dict[str, FloatArray] = {}
@@ -297,7 +434,9 @@ def simulate_team(plan: FlatTrajectory, followers: Sequence[Follower], *,
         references[f.name] = np.array(ref_hist[i])
         inputs[f.name] = np.array(in_hist[i + 1])
         names[f.name] = mod.name
-        l_phi[f.name] = model.formation_measure(hist[:, :3], positions[f.name])
+        l_phi[f.name] = model.formation_measure(poses[f.parent], positions[f.name])
+        if f.name in parents:
+            poses[f.name] = np.column_stack([positions[f.name], _heading_speed(mod, xs, positions[f.name], dt)[:, 0]])
     return TeamRun(times, names, states, positions, references, hist[:, :3].copy(), l_phi, inputs)
 
 
@@ -370,12 +509,14 @@ def run_scenario(sc: Scenario, check_diverged: bool = True) -> Result:
 
     Called by :func:`flatsim.sim.run` when any follower's ``model`` is not ``"diffdrive"``:
     the leader (a differential drive) on ``sc.leader``'s plan with its flatness gains, every
-    follower on the leader (``parent = "leader"``) with its ``(l, phi)``, model, ``poles``
-    (:func:`default_poles` when empty) and start pose, through :func:`simulate_team` at the
-    scenario's ``dt``. Only the ``flatness`` controller and the kinematic plant apply. The
-    result's ``states[robot]`` are ``[x, y, theta, v]`` of each flat output (the axle midpoint
-    of the body that carries it), so :mod:`flatsim.metrics`, the report and the figures read
-    a mixed team as any other; the full model states are in ``result.metrics["mixed"]``.
+    follower on its ``parent`` (the leader or a follower; ``follow = "pose"`` under a follower)
+    with its ``(l, phi)``, model, ``params``, ``poles`` (:func:`default_poles` when empty) and
+    start pose, through :func:`simulate_team` at the scenario's ``dt``. Only the ``flatness``
+    controller and the kinematic plant apply. The result's ``states[robot]`` are ``[x, y,
+    theta, v]`` of each flat output (the axle midpoint of the body that carries it), so
+    :mod:`flatsim.metrics`, the report and the figures read a mixed team as any other; each
+    robot's model and parameters are in ``result.metrics["mixed"]``. :func:`flatsim.sim.run`
+    adds the chain and step-size warnings (``run_scenario`` alone does not).
     """
     from flatsim.metrics import team_metrics
     from flatsim.sim.references import plan_for
@@ -388,13 +529,13 @@ def run_scenario(sc: Scenario, check_diverged: bool = True) -> Result:
     if sc.plant != "kinematic":
         raise ValueError("scenario.plant: a mixed team runs on the kinematic plant only")
     followers, mods = [], {}
-    for i, f in enumerate(sc.followers):
-        if f.parent != "leader":
-            raise ValueError(f"scenario.followers[{i}].parent: a mixed-team follower follows the leader "
-                             f"(got {f.parent!r})")
+    for f in sc.followers:
+        if f.parent != "leader" and f.follow != "pose":
+            raise ValueError(f"scenario.followers.{f.name}.follow: a mixed-team follower of a follower builds its "
+                             f"reference on its parent's pose (follow = \"pose\"), got {f.follow!r}")
         mods[f.name] = mod = resolve(f.model)
         followers.append(Follower(f.name, f.model, (f.l, f.phi), f.poles or default_poles(mod.relative_degree),
-                                  tuple(_start_at_pose(mod, f.start, f.params))))
+                                  tuple(_start_at_pose(mod, f.start, f.params)), f.parent))
     plan = plan_for(sc)
     x0 = [*sc.leader.start, 0.0]
     params = {f.name: f.params for f in sc.followers}
