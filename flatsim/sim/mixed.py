@@ -15,6 +15,7 @@
 
 from __future__ import annotations
 
+import functools
 import inspect
 import math
 from collections.abc import Callable, Mapping, Sequence
@@ -81,9 +82,21 @@ def tracking_inputs(m: str | Model, state: npt.ArrayLike, ref: npt.ArrayLike, ga
     jet = np.asarray(mod.state_to_jet(x, params), dtype=float)  # (..., r, 2)
     err = R[..., :r, :] - jet
     w = R[..., r, :] + np.einsum("...ik,...ki->...i", K, err)
-    if "epsilon" in inspect.signature(mod.decouple).parameters:
+    if _takes_epsilon(mod.decouple):
         return np.asarray(mod.decouple(x, w, params, epsilon=epsilon), dtype=float)
     return np.asarray(mod.decouple(x, w, params), dtype=float)
+
+
+@functools.cache
+def _function_takes_epsilon(function: Callable[..., Any]) -> bool:
+    return "epsilon" in inspect.signature(function).parameters
+
+
+def _takes_epsilon(decouple: Callable[..., Any]) -> bool:
+    """Whether a model's ``decouple`` takes ``epsilon`` (its signature read once per function)."""
+    function = getattr(decouple, "__func__", None)  # a bound method: the function is hashable
+    return _function_takes_epsilon(function) if function is not None else "epsilon" in inspect.signature(
+        decouple).parameters
 
 
 def tracking_rate(mod: Model, x: FloatArray, u: FloatArray, params: Any) -> FloatArray:
@@ -196,6 +209,17 @@ MAX_JET_ORDER = 12
 def _leader_rows(plan: FlatTrajectory, t: float, order: int = 4) -> FloatArray:
     rows: FloatArray = plan.eval([min(t, plan.duration)], order=order)[0]
     return rows
+
+
+def _plan_rows_at_stages(plan: FlatTrajectory, times: FloatArray, order: int) -> dict[float, FloatArray]:
+    """``{t: plan rows 0..order}`` at every RK4 stage time of the step grid ``times`` (``t_k``,
+    ``t_k + h/2``, ``t_k + h`` as :func:`simulate_team` forms them), in one vectorised
+    ``plan.eval`` (the same numbers as one call per stage, held after the plan's end)."""
+    t0 = times[:-1]
+    h = times[1:] - t0
+    stage = np.unique(np.concatenate([times, t0 + h / 2, t0 + h]))
+    rows = plan.eval(np.minimum(stage, plan.duration), order=order)
+    return dict(zip(stage.tolist(), rows, strict=True))
 
 
 def formation_rows(flat: FloatArray, heading: FloatArray, l_phi: FloatArray, k: int) -> FloatArray:
@@ -355,8 +379,11 @@ def simulate_team(plan: FlatTrajectory, followers: Sequence[Follower], *,
     g = {k: np.array([v]) for k, v in gains.items()}
     eps = np.array([epsilon])
 
+    times = np.arange(0.0, T + dt / 2, dt)
+    plan_at = _plan_rows_at_stages(plan, times, max(4, lead + 1))
+
     def leader(t: float, xl: FloatArray) -> tuple[FloatArray, FloatArray, FloatArray]:
-        plan_rows = _leader_rows(plan, t, max(4, lead + 1))
+        plan_rows = plan_at[t] if t in plan_at else _leader_rows(plan, t, max(4, lead + 1))
         ref = [[plan_rows[k, :1], plan_rows[k, 1:]] for k in range(5)]
         pose = [xl[:1], xl[1:2], xl[2:3]]
         out = control.flatness_law(B, pose, xl[3:4], ref, g, eps)
@@ -402,7 +429,6 @@ def simulate_team(plan: FlatTrajectory, followers: Sequence[Follower], *,
         given = followers[i].x0
         return np.asarray(given, dtype=float) if given is not None else _start_on_reference(mods[i], R, fparams[i])
 
-    times = np.arange(0.0, T + dt / 2, dt)
     hist = np.empty((len(times), int(offsets[-1])))
     hist[0, :4] = xl0
     rate(hist[0], 0.0, start)
