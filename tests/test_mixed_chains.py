@@ -42,12 +42,25 @@ def _circle_rows(R: float, w: float, t: float, k: int) -> tuple[np.ndarray, np.n
 
 
 def test_formation_rows_above_three_continue_the_generated_eqs_28_30() -> None:
+    """Rows 4, 5 are the time derivatives of the generated rows 3, 4 along a polynomial parent path and
+    heading (central differences, error ``O(h^2)``); on a circle every row is ``(i w)^n (p_ref - c)``."""
     rng = np.random.default_rng(7)
-    for _ in range(5):
-        flat, heading, lp = rng.normal(size=(8, 2)), rng.normal(size=8), np.array([0.7, 0.3])
-        got = formation_rows(flat, heading, lp, 8)
-        assert np.allclose(got[:4], model.formation_reference(flat[:4], heading[:4], lp), atol=1e-12)
-        assert got.shape == (8, 2)
+    cx, cy, ch = (np.polynomial.Polynomial(rng.normal(size=9) / 3) for _ in range(3))
+    lp = np.array([0.7, 0.3])
+
+    def rows_at(t: float, k: int) -> np.ndarray:
+        flat = np.array([[cx.deriv(n)(t), cy.deriv(n)(t)] for n in range(k)])
+        return formation_rows(flat, np.array([ch.deriv(n)(t) for n in range(k)]), lp, k)
+
+    t, h = 0.4, 1e-4
+    got = rows_at(t, 6)
+    assert np.array_equal(got[:4], rows_at(t, 4))  # rows 0-3: the generated eqs 28-30 as they are
+    for n in (4, 5):  # row n - 1 of the n rows (the generated row 3, then the recursion's row 4), differentiated
+        fd = (rows_at(t + h, n)[n - 1] - rows_at(t - h, n)[n - 1]) / (2 * h)
+        assert got[n] == pytest.approx(fd, rel=1e-6, abs=1e-6)
+
+
+def test_formation_rows_of_a_circle_are_circles() -> None:
     R, w, t, lp = 1.5, 0.4, 2.0, np.array([0.6, 0.4])
     flat, c = _circle_rows(R, w, t, 8)
     heading = np.array([w * t, w, 0, 0, 0, 0, 0, 0])

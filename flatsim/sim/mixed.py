@@ -82,21 +82,15 @@ def tracking_inputs(m: str | Model, state: npt.ArrayLike, ref: npt.ArrayLike, ga
     jet = np.asarray(mod.state_to_jet(x, params), dtype=float)  # (..., r, 2)
     err = R[..., :r, :] - jet
     w = R[..., r, :] + np.einsum("...ik,...ki->...i", K, err)
-    if _takes_epsilon(mod.decouple):
+    if _takes_epsilon(getattr(mod.decouple, "__func__", mod.decouple)):
         return np.asarray(mod.decouple(x, w, params, epsilon=epsilon), dtype=float)
     return np.asarray(mod.decouple(x, w, params), dtype=float)
 
 
 @functools.cache
-def _function_takes_epsilon(function: Callable[..., Any]) -> bool:
-    return "epsilon" in inspect.signature(function).parameters
-
-
 def _takes_epsilon(decouple: Callable[..., Any]) -> bool:
-    """Whether a model's ``decouple`` takes ``epsilon`` (its signature read once per function)."""
-    function = getattr(decouple, "__func__", None)  # a bound method: the function is hashable
-    return _function_takes_epsilon(function) if function is not None else "epsilon" in inspect.signature(
-        decouple).parameters
+    """Whether a model's ``decouple`` (the function of the bound method) takes ``epsilon``, read once."""
+    return "epsilon" in inspect.signature(decouple).parameters
 
 
 def tracking_rate(mod: Model, x: FloatArray, u: FloatArray, params: Any) -> FloatArray:
@@ -201,20 +195,13 @@ class Follower:
     parent: str = "leader"
 
 
-#: the highest derivative of the leader's plan a mixed team may use; a follower of a follower
-#: needs one more than its parent's children (see :func:`simulate_team`), so this bounds a chain
+#: the highest derivative of the leader's plan a mixed team may use (each level of a chain needs one more)
 MAX_JET_ORDER = 12
 
 
-def _leader_rows(plan: FlatTrajectory, t: float, order: int = 4) -> FloatArray:
-    rows: FloatArray = plan.eval([min(t, plan.duration)], order=order)[0]
-    return rows
-
-
 def _plan_rows_at_stages(plan: FlatTrajectory, times: FloatArray, order: int) -> dict[float, FloatArray]:
-    """``{t: plan rows 0..order}`` at every RK4 stage time of the step grid ``times`` (``t_k``,
-    ``t_k + h/2``, ``t_k + h`` as :func:`simulate_team` forms them), in one vectorised
-    ``plan.eval`` (the same numbers as one call per stage, held after the plan's end)."""
+    """``{t: plan rows 0..order}`` at every RK4 stage time ``t_k``, ``t_k + h/2``, ``t_k + h`` of ``times``
+    (formed as :func:`simulate_team` does), in one ``plan.eval``, held after the plan's end."""
     t0 = times[:-1]
     h = times[1:] - t0
     stage = np.unique(np.concatenate([times, t0 + h / 2, t0 + h]))
@@ -233,16 +220,11 @@ def formation_rows(flat: FloatArray, heading: FloatArray, l_phi: FloatArray, k: 
     head = model.formation_reference(flat[:min(k, 4)], heading[:min(k, 4)], l_phi)
     if k <= 4:
         return head
-    return np.concatenate([head, _formation_rows_recursive(flat, heading, l_phi, k)[4:]])
-
-
-def _formation_rows_recursive(flat: FloatArray, heading: FloatArray, l_phi: FloatArray, k: int) -> FloatArray:
-    """Every row ``0..k-1`` of :func:`formation_rows` by the Leibniz recursion (complex plane)."""
     u = [np.exp(1j * (l_phi[1] + heading[0]))]
     for m in range(k - 1):
         u.append(sum(math.comb(m, j) * 1j * heading[j + 1] * u[m - j] for j in range(m + 1)))
-    p = flat[:k, 0] + 1j * flat[:k, 1] - l_phi[0] * np.array(u)
-    return np.column_stack([p.real, p.imag])
+    p = flat[4:k, 0] + 1j * flat[4:k, 1] - l_phi[0] * np.array(u[4:])
+    return np.concatenate([head, np.column_stack([p.real, p.imag])])
 
 
 def heading_rows(flat: FloatArray, theta: float, k: int, epsilon: float) -> FloatArray:
@@ -311,9 +293,23 @@ def _orders(followers: Sequence[Follower], mods: Sequence[Model]) -> tuple[list[
     return need, lead
 
 
-def _check_parents(followers: Sequence[Follower], mods: Sequence[Model]) -> None:
-    """Each parent the leader or an earlier follower; the leader's plan rows a chain needs within
-    :data:`MAX_JET_ORDER` (a follower of relative degree ``r`` at depth ``d`` needs rows up to ``r + d``)."""
+def _batches(followers: Sequence[Follower], mods: Sequence[Model], params: Sequence[Any], rows: Sequence[int],
+             depth: Mapping[str, int]) -> list[list[int]]:
+    """Followers stepped together: the same model, parameters and reference rows, at one depth of
+    the tree (parents before children), in the order of their first member."""
+    groups: dict[tuple[Any, ...], list[int]] = {}
+    for i, (f, mod) in enumerate(zip(followers, mods, strict=True)):
+        p = params[i]
+        given = None if p is None else repr(sorted(p.items()) if isinstance(p, Mapping) else np.asarray(p).tolist())
+        key = (depth[f.name], id(mod), rows[i], given)
+        groups.setdefault(key, []).append(i)
+    return sorted(groups.values(), key=lambda idx: (depth[followers[idx[0]].name], idx[0]))
+
+
+def _check_parents(followers: Sequence[Follower], mods: Sequence[Model]) -> dict[str, int]:
+    """Each robot's depth in the tree (the leader 0), checking that each parent is the leader or an
+    earlier follower and that the leader's plan rows a chain needs are within :data:`MAX_JET_ORDER`
+    (a follower of relative degree ``r`` at depth ``d`` needs rows up to ``r + d``)."""
     depth = {"leader": 0}
     for f, mod in zip(followers, mods, strict=True):
         if f.parent not in depth:
@@ -323,12 +319,7 @@ def _check_parents(followers: Sequence[Follower], mods: Sequence[Model]) -> None
             raise ValueError(f"followers.{f.name}.parent: at depth {d} a model of relative degree "
                              f"{mod.relative_degree} needs the leader plan's derivatives up to order "
                              f"{mod.relative_degree + d} > {MAX_JET_ORDER}; follow a robot nearer the leader")
-
-
-def _theta(mod: Model, x: FloatArray, flat: FloatArray) -> float:
-    """The heading of the body carrying the flat output: the ``theta`` state, else the direction of ``F'``."""
-    names = list(mod.state_names)
-    return float(x[names.index("theta")]) if "theta" in names else math.atan2(flat[1, 1], flat[1, 0])
+    return depth
 
 
 def simulate_team(plan: FlatTrajectory, followers: Sequence[Follower], *,
@@ -340,17 +331,15 @@ def simulate_team(plan: FlatTrajectory, followers: Sequence[Follower], *,
     The leader runs :func:`flatsim.control.flatness_law` (eqs 49-56, ``leader_gains`` by
     :data:`flatsim.control.FLAT_GAINS` name, default rho0 = 6, rho1 = 5) on the extended
     kinematic model (eq 37), state ``[x, y, theta, v]``. Each follower tracks the formation
-    reference (eqs 28-30, :func:`formation_rows`) of its parent's broadcast with its ``(l, phi)``,
-    through :func:`tracking_inputs`. The leader broadcasts its flat jet ``F..F'''`` and heading
-    jet (:func:`flatsim.control.broadcast`); a follower that is a parent broadcasts its flat rows
-    (:func:`tracked_flat_rows`: ``Model.state_to_jet``, the ``w`` it applies, and above that the
-    derivatives its error ODE implies) and their heading rows (:func:`heading_rows`). A child of
-    relative degree ``r`` needs rows ``0..r`` of its reference, so its parent's flat and heading
-    rows ``0..r``, hence the parent's own reference to one order more: each level of a chain
-    adds one derivative, down to the leader's plan (the leader's rows above 3 from its error ODE,
-    :func:`_leader_jets`), at most :data:`MAX_JET_ORDER`. A follower without ``x0`` starts on its
-    reference at rest (``Model.flat_to_state`` of the reference at ``t = 0`` nudged to leave the
-    rest). ``params`` maps follower names to their model parameters (defaults otherwise).
+    reference (eqs 28-30, :func:`formation_rows`) of its parent's broadcast with its ``(l, phi)``
+    through :func:`tracking_inputs`: the leader's flat jet ``F..F'''`` and heading jet
+    (:func:`flatsim.control.broadcast`), a follower's flat rows (:func:`tracked_flat_rows`) and
+    heading rows (:func:`heading_rows`). A child of relative degree ``r`` needs its parent's rows
+    ``0..r``, so the parent's reference to one order more: each level of a chain adds one, down
+    to the leader (rows above 3 from its error ODE, :func:`_leader_jets`), at most
+    :data:`MAX_JET_ORDER`. Followers of one model, parameters and depth are stepped in one batch.
+    A follower without ``x0`` starts on its reference at rest (nudged to leave the rest).
+    ``params`` maps follower names to their model parameters (defaults otherwise);
     ``TeamRun.l_phi`` is measured to each follower's parent (its flat output and ``theta``).
 
     Raises ``ValueError`` naming ``followers.NAME.poles`` or ``followers.NAME.parent`` (not the
@@ -366,24 +355,24 @@ def simulate_team(plan: FlatTrajectory, followers: Sequence[Follower], *,
     for f, mod in zip(followers, mods, strict=True):
         if len(f.poles) != mod.relative_degree:
             raise ValueError(f"followers.{f.name}.poles: model {mod.name} needs {mod.relative_degree} poles")
-    _check_parents(followers, mods)
+    depth = _check_parents(followers, mods)
     need, lead = _orders(followers, mods)
     parents = {f.parent for f in followers}
     fgains = [np.stack([gains_from_poles(f.poles)] * 2) for f in followers]
     fparams = [(params or {}).get(f.name) for f in followers]
     lphis = [np.asarray(f.l_phi, dtype=float) for f in followers]
-    # rows of each reference: a leader's child takes the broadcast's four as it is, a follower's child r + 1
+    # reference rows: a leader's child takes the broadcast's four, a follower's child N + 1
     rows = [max(4, need[i] + 1) if f.parent == "leader" else need[i] + 1 for i, f in enumerate(followers)]
     sizes = [len(getattr(mod, "tracking_state_names", mod.state_names)) for mod in mods]
     offsets = np.concatenate([[4], 4 + np.cumsum(sizes)]).astype(int)
-    g = {k: np.array([v]) for k, v in gains.items()}
-    eps = np.array([epsilon])
+    g, eps = {k: np.array([v]) for k, v in gains.items()}, np.array([epsilon])
 
     times = np.arange(0.0, T + dt / 2, dt)
     plan_at = _plan_rows_at_stages(plan, times, max(4, lead + 1))
+    batches = _batches(followers, mods, fparams, rows, depth)
 
     def leader(t: float, xl: FloatArray) -> tuple[FloatArray, FloatArray, FloatArray]:
-        plan_rows = plan_at[t] if t in plan_at else _leader_rows(plan, t, max(4, lead + 1))
+        plan_rows = plan_at[t]
         ref = [[plan_rows[k, :1], plan_rows[k, 1:]] for k in range(5)]
         pose = [xl[:1], xl[1:2], xl[2:3]]
         out = control.flatness_law(B, pose, xl[3:4], ref, g, eps)
@@ -403,31 +392,38 @@ def simulate_team(plan: FlatTrajectory, followers: Sequence[Follower], *,
         ``start(i, reference)`` sets follower ``i``'s state first (the initial state, parents first)."""
         lrate, jet, hj = leader(t, X[:4])
         flats, heads = {"leader": jet}, {"leader": hj}
-        out, ref_pos, applied = [lrate], [], [np.array([X[3], lrate[2]])]
-        for i, (f, mod) in enumerate(zip(followers, mods, strict=True)):
-            R = formation_rows(flats[f.parent], heads[f.parent], lphis[i], rows[i])
+        empty: list[Any] = [None] * len(followers)  # filled in follower order
+        rates, ref_pos, applied = empty, list(empty), list(empty)
+        for idx in batches:  # one call per map for followers of one model, level and parameters
+            mod, p = mods[idx[0]], fparams[idx[0]]
+            Rs = [formation_rows(flats[followers[i].parent], heads[followers[i].parent], lphis[i], rows[i])
+                  for i in idx]
             if start is not None:
-                X[offsets[i]:offsets[i + 1]] = start(i, R)
-            x = X[offsets[i]:offsets[i + 1]]
-            u = tracking_inputs(mod, x, R, fgains[i], fparams[i], epsilon)
-            if f.name in parents:
-                flats[f.name] = F = tracked_flat_rows(mod, x, R, fgains[i], fparams[i], need[i] + 1)
-                heads[f.name] = heading_rows(F, _theta(mod, x, F), need[i], epsilon)
-            out.append(tracking_rate(mod, x, u, fparams[i]))
-            ref_pos.append(R[0])
-            applied.append(plant_inputs(mod, x, u, fparams[i]))
-        return np.concatenate(out), ref_pos, applied
+                for i, R in zip(idx, Rs, strict=True):
+                    X[offsets[i]:offsets[i + 1]] = start(i, R)
+            xs = [X[offsets[i]:offsets[i + 1]] for i in idx]
+            one = len(idx) == 1
+            x, R = (xs[0], Rs[0]) if one else (np.stack(xs), np.stack(Rs))
+            u = tracking_inputs(mod, x, R, fgains[idx[0]] if one else np.stack([fgains[i] for i in idx]), p, epsilon)
+            rate_b, applied_b = tracking_rate(mod, x, u, p), plant_inputs(mod, x, u, p)
+            for j, i in enumerate(idx):
+                rates[i], applied[i], ref_pos[i] = (rate_b, applied_b, Rs[j][0]) if one else \
+                    (rate_b[j], applied_b[j], Rs[j][0])
+                if followers[i].name in parents:
+                    flats[followers[i].name] = F = tracked_flat_rows(mod, xs[j], Rs[j], fgains[i], p, need[i] + 1)
+                    th = xs[j][mod.state_names.index("theta")] if "theta" in mod.state_names else \
+                        math.atan2(F[1, 1], F[1, 0])  # the heading of the body carrying the flat output
+                    heads[followers[i].name] = heading_rows(F, float(th), need[i], epsilon)
+        return np.concatenate([lrate, *rates]), ref_pos, [np.array([X[3], lrate[2]]), *applied]
 
     if leader_x0 is None:
-        st, _ = plan.states([0.0])
-        rows0 = _leader_rows(plan, 0.0)
-        xl0 = np.array([rows0[0, 0], rows0[0, 1], st[0, 2], 0.0])
+        xl0 = np.array([*plan_at[0.0][0], plan.states([0.0])[0][0, 2], 0.0])
     else:
         xl0 = np.asarray(leader_x0, dtype=float)
 
     def start(i: int, R: FloatArray) -> FloatArray:
-        given = followers[i].x0
-        return np.asarray(given, dtype=float) if given is not None else _start_on_reference(mods[i], R, fparams[i])
+        x0 = followers[i].x0
+        return _start_on_reference(mods[i], R, fparams[i]) if x0 is None else np.asarray(x0, dtype=float)
 
     hist = np.empty((len(times), int(offsets[-1])))
     hist[0, :4] = xl0
@@ -441,18 +437,13 @@ def simulate_team(plan: FlatTrajectory, followers: Sequence[Follower], *,
             hist[k + 1], (_, *rec) = rk4_stages(rate, hist[k], h, t_k, t_k + h / 2, t_k + h)
             recorded.append(rec)
             if check_diverged and not (np.isfinite(hist[k + 1]).all() and (np.abs(hist[k + 1, xy]) <= RUNAWAY).all()):
-                _diverged(hist[k + 1], offsets, ["leader", *[f.name for f in followers]], float(times[k + 1]), dt,
-                          _fastest_pole(gains, followers))
+                _diverged(hist[k + 1], offsets, followers, float(times[k + 1]), dt, gains)
     recorded.append(list(rate(hist[-1], float(times[-1])))[1:])
     ref_hist = [[r[0][i] for r in recorded] for i in range(len(followers))]
     in_hist = [[r[1][i] for r in recorded] for i in range(len(followers) + 1)]
-    states = {"leader": hist[:, :4]}
-    positions = {"leader": hist[:, :2]}
-    poses = {"leader": hist[:, :3]}
+    states, positions, poses = {"leader": hist[:, :4]}, {"leader": hist[:, :2]}, {"leader": hist[:, :3]}
     references = {"leader": plan.eval(np.minimum(times, plan.duration), order=0)[:, 0]}
-    names = {"leader": "diffdrive"}
-    l_phi: dict[str, FloatArray] = {}
-    inputs = {"leader": np.array(in_hist[0])}
+    names, inputs, l_phi = {"leader": "diffdrive"}, {"leader": np.array(in_hist[0])}, {}
     for i, (f, mod) in enumerate(zip(followers, mods, strict=True)):
         xs = hist[:, offsets[i]:offsets[i + 1]]
         states[f.name] = xs
@@ -466,18 +457,15 @@ def simulate_team(plan: FlatTrajectory, followers: Sequence[Follower], *,
     return TeamRun(times, names, states, positions, references, hist[:, :3].copy(), l_phi, inputs)
 
 
-def _fastest_pole(leader_gains: Mapping[str, float], followers: Sequence[Follower]) -> float:
-    """The largest ``|pole|`` (1/s) of the team: the leader's ``s^2 + rho1 s + rho0`` (eqs 55-56) per
-    axis and every follower's ``poles``."""
-    roots = [np.roots([1.0, leader_gains[f"rho1_{a}"], leader_gains[f"rho0_{a}"]]) for a in "xy"]
-    return float(max(np.max(np.abs(np.concatenate(roots))), *(abs(p) for f in followers for p in f.poles)))
-
-
-def _diverged(X: FloatArray, offsets: npt.NDArray[np.int_], names: Sequence[str], t: float, dt: float,
-              pole: float) -> None:
+def _diverged(X: FloatArray, offsets: npt.NDArray[np.int_], followers: Sequence[Follower], t: float, dt: float,
+              leader_gains: Mapping[str, float]) -> None:
     """Raise :class:`~flatsim.sim.closed_loop.DivergenceError` naming the first robot whose state at
     ``t`` is non-finite or beyond :data:`~flatsim.sim.closed_loop.RUNAWAY` (the message of
-    :func:`flatsim.sim.closed_loop.check_divergence`, with the team's poles)."""
+    :func:`flatsim.sim.closed_loop.check_divergence`, with the team's fastest pole: the leader's
+    ``s^2 + rho1 s + rho0`` (eqs 55-56) per axis and every follower's ``poles``)."""
+    roots = [np.roots([1.0, leader_gains[f"rho1_{a}"], leader_gains[f"rho0_{a}"]]) for a in "xy"]
+    pole = float(max(np.max(np.abs(np.concatenate(roots))), *(abs(p) for f in followers for p in f.poles)))
+    names = ["leader", *[f.name for f in followers]]
     bad = [(name, X[offsets[i - 1] if i else 0:offsets[i]]) for i, name in enumerate(names)]
     name, x = next((n, x) for n, x in bad if not (np.isfinite(x).all() and (np.abs(x[:2]) <= RUNAWAY).all()))
     what = "non-finite state" if not np.isfinite(x).all() else f"position beyond {RUNAWAY:g} m"
