@@ -293,19 +293,6 @@ def _orders(followers: Sequence[Follower], mods: Sequence[Model]) -> tuple[list[
     return need, lead
 
 
-def _batches(followers: Sequence[Follower], mods: Sequence[Model], params: Sequence[Any], rows: Sequence[int],
-             depth: Mapping[str, int]) -> list[list[int]]:
-    """Followers stepped together: the same model, parameters and reference rows, at one depth of
-    the tree (parents before children), in the order of their first member."""
-    groups: dict[tuple[Any, ...], list[int]] = {}
-    for i, (f, mod) in enumerate(zip(followers, mods, strict=True)):
-        p = params[i]
-        given = None if p is None else repr(sorted(p.items()) if isinstance(p, Mapping) else np.asarray(p).tolist())
-        key = (depth[f.name], id(mod), rows[i], given)
-        groups.setdefault(key, []).append(i)
-    return sorted(groups.values(), key=lambda idx: (depth[followers[idx[0]].name], idx[0]))
-
-
 def _check_parents(followers: Sequence[Follower], mods: Sequence[Model]) -> dict[str, int]:
     """Each robot's depth in the tree (the leader 0), checking that each parent is the leader or an
     earlier follower and that the leader's plan rows a chain needs are within :data:`MAX_JET_ORDER`
@@ -337,7 +324,7 @@ def simulate_team(plan: FlatTrajectory, followers: Sequence[Follower], *,
     heading rows (:func:`heading_rows`). A child of relative degree ``r`` needs its parent's rows
     ``0..r``, so the parent's reference to one order more: each level of a chain adds one, down
     to the leader (rows above 3 from its error ODE, :func:`_leader_jets`), at most
-    :data:`MAX_JET_ORDER`. Followers of one model, parameters and depth are stepped in one batch.
+    :data:`MAX_JET_ORDER`.
     A follower without ``x0`` starts on its reference at rest (nudged to leave the rest).
     ``params`` maps follower names to their model parameters (defaults otherwise);
     ``TeamRun.l_phi`` is measured to each follower's parent (its flat output and ``theta``).
@@ -355,7 +342,7 @@ def simulate_team(plan: FlatTrajectory, followers: Sequence[Follower], *,
     for f, mod in zip(followers, mods, strict=True):
         if len(f.poles) != mod.relative_degree:
             raise ValueError(f"followers.{f.name}.poles: model {mod.name} needs {mod.relative_degree} poles")
-    depth = _check_parents(followers, mods)
+    _check_parents(followers, mods)
     need, lead = _orders(followers, mods)
     parents = {f.parent for f in followers}
     fgains = [np.stack([gains_from_poles(f.poles)] * 2) for f in followers]
@@ -369,7 +356,6 @@ def simulate_team(plan: FlatTrajectory, followers: Sequence[Follower], *,
 
     times = np.arange(0.0, T + dt / 2, dt)
     plan_at = _plan_rows_at_stages(plan, times, max(4, lead + 1))
-    batches = _batches(followers, mods, fparams, rows, depth)
 
     def leader(t: float, xl: FloatArray) -> tuple[FloatArray, FloatArray, FloatArray]:
         plan_rows = plan_at[t]
@@ -392,29 +378,22 @@ def simulate_team(plan: FlatTrajectory, followers: Sequence[Follower], *,
         ``start(i, reference)`` sets follower ``i``'s state first (the initial state, parents first)."""
         lrate, jet, hj = leader(t, X[:4])
         flats, heads = {"leader": jet}, {"leader": hj}
-        empty: list[Any] = [None] * len(followers)  # filled in follower order
-        rates, ref_pos, applied = empty, list(empty), list(empty)
-        for idx in batches:  # one call per map for followers of one model, level and parameters
-            mod, p = mods[idx[0]], fparams[idx[0]]
-            Rs = [formation_rows(flats[followers[i].parent], heads[followers[i].parent], lphis[i], rows[i])
-                  for i in idx]
+        out, ref_pos, applied = [lrate], [], [np.array([X[3], lrate[2]])]
+        for i, (f, mod) in enumerate(zip(followers, mods, strict=True)):  # parents first
+            R = formation_rows(flats[f.parent], heads[f.parent], lphis[i], rows[i])
             if start is not None:
-                for i, R in zip(idx, Rs, strict=True):
-                    X[offsets[i]:offsets[i + 1]] = start(i, R)
-            xs = [X[offsets[i]:offsets[i + 1]] for i in idx]
-            one = len(idx) == 1
-            x, R = (xs[0], Rs[0]) if one else (np.stack(xs), np.stack(Rs))
-            u = tracking_inputs(mod, x, R, fgains[idx[0]] if one else np.stack([fgains[i] for i in idx]), p, epsilon)
-            rate_b, applied_b = tracking_rate(mod, x, u, p), plant_inputs(mod, x, u, p)
-            for j, i in enumerate(idx):
-                rates[i], applied[i], ref_pos[i] = (rate_b, applied_b, Rs[j][0]) if one else \
-                    (rate_b[j], applied_b[j], Rs[j][0])
-                if followers[i].name in parents:
-                    flats[followers[i].name] = F = tracked_flat_rows(mod, xs[j], Rs[j], fgains[i], p, need[i] + 1)
-                    th = xs[j][mod.state_names.index("theta")] if "theta" in mod.state_names else \
-                        math.atan2(F[1, 1], F[1, 0])  # the heading of the body carrying the flat output
-                    heads[followers[i].name] = heading_rows(F, float(th), need[i], epsilon)
-        return np.concatenate([lrate, *rates]), ref_pos, [np.array([X[3], lrate[2]]), *applied]
+                X[offsets[i]:offsets[i + 1]] = start(i, R)
+            x = X[offsets[i]:offsets[i + 1]]
+            u = tracking_inputs(mod, x, R, fgains[i], fparams[i], epsilon)
+            if f.name in parents:
+                flats[f.name] = F = tracked_flat_rows(mod, x, R, fgains[i], fparams[i], need[i] + 1)
+                th = x[mod.state_names.index("theta")] if "theta" in mod.state_names else \
+                    math.atan2(F[1, 1], F[1, 0])  # the heading of the body carrying the flat output
+                heads[f.name] = heading_rows(F, float(th), need[i], epsilon)
+            out.append(tracking_rate(mod, x, u, fparams[i]))
+            ref_pos.append(R[0])
+            applied.append(plant_inputs(mod, x, u, fparams[i]))
+        return np.concatenate(out), ref_pos, applied
 
     if leader_x0 is None:
         xl0 = np.array([*plan_at[0.0][0], plan.states([0.0])[0][0, 2], 0.0])
