@@ -48,6 +48,7 @@ def _car_started_off(l_des: float, dy: float) -> tuple[float, ...]:
     return tuple(models.get("car").flat_to_tracking_state(jet))
 
 
+@pytest.mark.slow
 def test_a_car_with_another_wheelbase_has_the_same_position_error_on_a_straight_line() -> None:
     runs = {}
     for L in (0.25, 0.4):
@@ -61,6 +62,7 @@ def test_a_car_with_another_wheelbase_has_the_same_position_error_on_a_straight_
     assert np.max(np.abs(delta[0.4] - delta[0.25])) > 1e-3  # the wheelbase reached the plant
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("L", [0.25, 0.4])
 def test_on_a_circle_the_car_steers_atan_of_its_wheelbase_over_the_radius(L: float) -> None:
     R_l, l_des = 1.5, 0.6

@@ -25,6 +25,7 @@ def _mixed(dt: float) -> scenarios.Scenario:
     return scenarios.from_mapping(m)
 
 
+@pytest.mark.slow
 def test_a_coarse_mixed_run_warns_that_it_is_not_step_converged() -> None:
     sc = _mixed(0.05)
     run = simulate.run(sc)
