@@ -152,6 +152,15 @@ def test_a_scenario_chain_measures_each_follower_to_its_parent() -> None:
     assert got["distance_error"]["final"] == pytest.approx(measured[-1, 0], abs=1e-12)
     assert got["bearing_error"]["final"] == pytest.approx(measured[-1, 1], abs=1e-12)
     assert abs(measured[-1, 0]) < 5e-3 and abs(measured[-1, 1]) < 5e-3
+    # the trailer swings while the car starts from rest: reported, with the car's speed then (docs/SCENARIOS.md)
+    assert alone.metrics["warnings"] == []
+    (line,) = run.metrics["warnings"]
+    e = np.linalg.norm(run.references["flatness"]["trailer1"] - run.states["trailer1"][:, :2], axis=1)
+    k = int(np.argmax(e))
+    assert line.startswith(f"warning: mixed flatness: trailer1's max formation error {e[k]:.3g} m (t = "
+                           f"{run.time[k]:.3g} s) is ")
+    assert f"car1 moving at {abs(run.states['car1'][k, 3]):.3g} m/s" in line
+    assert e[k] > 10 * np.max(np.linalg.norm(run.references["flatness"]["car1"] - run.states["car1"][:, :2], axis=1))
 
 
 def test_a_follower_of_a_follower_builds_on_its_pose_and_a_chain_too_deep_is_refused() -> None:

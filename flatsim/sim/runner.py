@@ -39,7 +39,7 @@ PerRobot = dict[str, dict[str, "FloatArray"]]
 
 BACKENDS = ("casadi", "numpy")
 
-__all__ = ["BACKENDS", "DivergenceError", "Result", "chain_warnings", "run", "step_warnings"]
+__all__ = ["BACKENDS", "DivergenceError", "Result", "chain_warnings", "mixed_chain_warnings", "run", "step_warnings"]
 
 
 @dataclass
@@ -101,7 +101,8 @@ def run(scenario: Scenario | str, backend: str = "casadi", compiled: bool | None
         per controller themselves (sweeps).
 
     ``result.metrics["warnings"]`` lists one-line warnings (:func:`chain_warnings`,
-    :func:`step_warnings`), for mixed teams (:func:`flatsim.sim.mixed.run_scenario`) too.
+    :func:`step_warnings`), for mixed teams (:func:`flatsim.sim.mixed.run_scenario`) too, with
+    :func:`mixed_chain_warnings` instead of :func:`chain_warnings`.
     Raises :class:`DivergenceError` (a ``RuntimeError``) when a state
     becomes non-finite or runs away (:func:`flatsim.sim.closed_loop.check_divergence`).
     """
@@ -111,7 +112,7 @@ def run(scenario: Scenario | str, backend: str = "casadi", compiled: bool | None
     if any(f.model != "diffdrive" for f in sc.followers):  # issue 16: a mixed team (flatsim/sim/mixed.py)
         from flatsim.sim.mixed import run_scenario
         result = run_scenario(sc, check_diverged)  # raises DivergenceError itself, at the first bad step
-        mixed_warnings = chain_warnings(result)
+        mixed_warnings = mixed_chain_warnings(result)
         if check_step:
             mixed_warnings += step_warnings(result, backend, compiled)
         result.metrics["warnings"] = mixed_warnings
@@ -175,6 +176,40 @@ def chain_warnings(result: Result) -> list[str]:
                 lines.append(f"warning: {sc.name} {variant}: {robot}'s max formation error {child:.3g} m is "
                              f"{child / max(mother, 1e-300):.3g}x its parent {parent}'s ({mother:.3g} m): the chain "
                              f"amplifies errors (string instability); consider follow = \"reference\"")
+    return lines
+
+
+#: in a mixed team, a follower of a follower whose max position error is more than this many times
+#: its parent's (and above :data:`MIXED_CHAIN_FLOOR`) is reported
+MIXED_CHAIN_GROWTH = 10.0
+#: m, the smallest max position error :func:`mixed_chain_warnings` reports
+MIXED_CHAIN_FLOOR = 0.01
+
+
+def mixed_chain_warnings(result: Result) -> list[str]:
+    """One line per follower of a follower in a mixed team whose max position error is more than
+    :data:`MIXED_CHAIN_GROWTH` times its parent's (and above :data:`MIXED_CHAIN_FLOOR`), with the
+    parent's speed at that instant. Eqs 28-30 turn the child's reference with its parent's
+    heading; the heading of a car or a trailer near rest follows its smallest motions, so a chain
+    started at rest can swing (docs/SCENARIOS.md, "Mixed teams"), which :func:`chain_warnings`'
+    100x threshold for string instability does not catch."""
+    sc = result.scenario
+    robots = result.metrics["controllers"]["flatness"]
+    lines = []
+    for f in sc.followers:
+        if f.parent == "leader":
+            continue
+        child, mother = robots[f.name]["position_error"]["max"], robots[f.parent]["position_error"]["max"]
+        if not (child > MIXED_CHAIN_FLOOR and child > MIXED_CHAIN_GROWTH * mother):
+            continue
+        err = np.linalg.norm(result.references["flatness"][f.name] - result.states["flatness"][f.name][:, :2], axis=1)
+        k = int(np.argmax(err))
+        speed = abs(float(result.states["flatness"][f.parent][k, 3]))
+        lines.append(f"warning: {sc.name} flatness: {f.name}'s max formation error {child:.3g} m (t = "
+                     f"{result.time[k]:.3g} s) is {child / max(mother, 1e-300):.3g}x its parent {f.parent}'s "
+                     f"({mother:.3g} m), {f.parent} moving at {speed:.3g} m/s: eqs 28-30 turn {f.name}'s reference "
+                     f"with {f.parent}'s heading, which near rest follows its smallest motions; start the chain "
+                     f"moving, or let {f.name} follow the leader")
     return lines
 
 
