@@ -42,15 +42,22 @@ def _terms_lines(expr: sp.Expr, width: int) -> list[str]:
         if len(whole) > width and isinstance(expr, sp.Mul):
             coeff, rest = expr.as_independent(*[a for a in expr.args if isinstance(a, sp.Add)])
             adds = [a for a in sp.Mul.make_args(rest) if isinstance(a, sp.Add)]
-            if adds and coeff != 1:
-                inner = _terms_lines(adds[0], width - 20)
-                others = sp.Mul(*[a for a in sp.Mul.make_args(rest) if a is not adds[0]])
-                head = tex(coeff * others) + r" \Big("
+            if adds:
+                big = adds[0] if coeff != 1 else max(adds, key=lambda a: len(tex(a)))
+                inner = _terms_lines(big, width - 20)
+                others = sp.Mul(*[a for a in sp.Mul.make_args(rest) if a is not big])
+                head = (tex(coeff * others) + " " if coeff * others != 1 else "") + r"\Big("
                 return [head + inner[0], *inner[1:-1], inner[-1] + r"\Big)"] if len(inner) > 1 else [whole]
         return [whole]
     lines, line = [], ""
     for term in sp.Add.make_args(expr):
         t = tex(term)
+        sub = _terms_lines(term, width) if len(t) > width and isinstance(term, sp.Mul) else [t]
+        if len(sub) > 1:  # one long product: broken inside its largest sum
+            head = sub[0] if not (lines or line) or sub[0].startswith("-") else "+ " + sub[0]
+            lines += [*([line] if line else []), head, *sub[1:-1]]
+            line = sub[-1]
+            continue
         piece = t if not line else (t if t.startswith("-") else "+ " + t)
         if line and len(line) + len(piece) + 1 > width:
             lines.append(line)

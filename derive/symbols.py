@@ -138,6 +138,9 @@ def latex_names() -> dict[sp.Symbol, str]:
         sp.Symbol("mu_1", real=True): r"\mu_1", sp.Symbol("mu_2", real=True): r"\mu_2",
         sp.Symbol("epsilon", positive=True): r"\epsilon",
         sp.Symbol("a", real=True): "a", sp.Symbol("a_dot", real=True): r"\dot a",
+        # the platforms' rates (derive/models): steering, hitch angle, quasi-velocity rates
+        sp.Symbol("delta_dot", real=True): r"\dot\delta", sp.Symbol("delta_ddot", real=True): r"\ddot\delta",
+        sp.Symbol("phi_dot", real=True): r"\dot\phi",
     }
     accents = ["", r"\dot", r"\ddot", r"\dddot", r"\ddddot"]
     for prefix, tex in (("F", "F"), ("L", "F^{j}")):

@@ -327,6 +327,346 @@ def _trailer_limit_values():
     )
 
 
+def _trailer_torque_dynamics():
+    """Build the CasADi Function ``trailer_torque_dynamics``: Torque-level model x' = f(x, tau).
+
+    Dissertation eqs 20-24 for this platform (Euler-Lagrange, eq 12, projected on S(q), eqs 14-19;
+    derived). Formula: (G70) in generated/EQUATIONS.md. Same inputs (and units) and named quantities as
+    numpy_model.trailer_torque_dynamics; operations after CSE: 12 additions, 36 multiplications, 4
+    divisions, 4 function calls (cos 2, sin 2).
+    """
+    state = ca.SX.sym("state", 6)
+    torque = ca.SX.sym("torque", 2)
+    params = ca.SX.sym("params", 7)
+    theta = state[2]
+    phi = state[3]
+    v = state[4]
+    omega = state[5]
+    tau_r = torque[0]
+    tau_l = torque[1]
+    d1 = params[0]
+    m = params[1]
+    I = params[2]
+    b = params[3]
+    r = params[4]
+    m1 = params[5]
+    I1 = params[6]
+    c0 = ca.cos(phi)
+    c1 = c0*v
+    c2 = ca.sin(phi)
+    c3 = 1/d1
+    c4 = c2*c3*v
+    c5 = 1/r
+    c6 = d1**2
+    c7 = c0**2
+    c8 = c6*m1
+    c9 = d1**3
+    c10 = r*v**2
+    c11 = I1*c10
+    c12 = c0**3
+    c13 = c1*c2*omega*r
+    c14 = c10*c8
+    return ca.Function(
+        "trailer_torque_dynamics",
+        [state, torque, params],
+        [ca.vertcat(
+            c1*ca.cos(theta),
+            c1*ca.sin(theta),
+            c4,
+            -c4 + omega,
+            c3*c5*(-I1*c13*d1 + c0*c11 - c0*c14 - c11*c12 + c12*c14 + c13*c9*m1 + c9*tau_l + c9*tau_r)/(-I1*c7 + I1 + c6*m + c7*c8),
+            b*c5*(-tau_l + tau_r)/I,
+        )],
+        ["state", "torque", "params"],
+        ["state_dot"],
+    )
+
+
+def _trailer_inverse_dynamics():
+    """Build the CasADi Function ``trailer_inverse_dynamics``: Torques that give the quasi-velocity rates nu'.
+
+    Dissertation eq 19 solved for tau (derived). Formula: (G71) in generated/EQUATIONS.md. Same inputs
+    (and units) and named quantities as numpy_model.trailer_inverse_dynamics; operations after CSE: 11
+    additions, 37 multiplications, 1 divisions, 2 function calls (cos 1, sin 1).
+    """
+    state = ca.SX.sym("state", 6)
+    rates = ca.SX.sym("rates", 2)
+    params = ca.SX.sym("params", 7)
+    phi = state[3]
+    v = state[4]
+    omega = state[5]
+    v_dot = rates[0]
+    omega_dot = rates[1]
+    d1 = params[0]
+    m = params[1]
+    I = params[2]
+    b = params[3]
+    r = params[4]
+    m1 = params[5]
+    I1 = params[6]
+    c0 = d1**3
+    c1 = I*c0*omega_dot
+    c2 = b*v_dot
+    c3 = I1*d1
+    c4 = c2*c3
+    c5 = c0*c2
+    c6 = ca.cos(phi)
+    c7 = c6**3
+    c8 = b*v**2
+    c9 = I1*c8
+    c10 = c6**2
+    c11 = c6*m1
+    c12 = c8*d1**2
+    c13 = b*omega*v*ca.sin(phi)
+    c14 = -c0*c11*c13 - c10*c4 + c10*c5*m1 + c11*c12 - c12*c7*m1 + c13*c3*c6 + c4 + c5*m - c6*c9 + c7*c9
+    c15 = (1/2)*r/(b*c0)
+    return ca.Function(
+        "trailer_inverse_dynamics",
+        [state, rates, params],
+        [ca.vertcat(
+            c15*(c1 + c14),
+            c15*(-c1 + c14),
+        )],
+        ["state", "rates", "params"],
+        ["torque"],
+    )
+
+
+def _trailer_constraint_forces():
+    """Build the CasADi Function ``trailer_constraint_forces``: Constraint forces lambda of eq 12 along a motion (state and nu').
+
+    Dissertation eq 12 on the admissible motion (derived). Formula: (G72) in generated/EQUATIONS.md.
+    Same inputs (and units) and named quantities as numpy_model.trailer_constraint_forces; operations
+    after CSE: 11 additions, 40 multiplications, 1 divisions, 2 function calls (cos 1, sin 1).
+    """
+    state = ca.SX.sym("state", 6)
+    rates = ca.SX.sym("rates", 2)
+    params = ca.SX.sym("params", 7)
+    phi = state[3]
+    v = state[4]
+    omega = state[5]
+    v_dot = rates[0]
+    d1 = params[0]
+    m = params[1]
+    m1 = params[5]
+    I1 = params[6]
+    c0 = d1**3
+    c1 = 1/c0
+    c2 = ca.sin(phi)
+    c3 = I1*c2
+    c4 = c3*d1*v_dot
+    c5 = ca.cos(phi)
+    c6 = omega*v
+    c7 = I1*c6*d1
+    c8 = v**2
+    c9 = d1**2
+    c10 = c2*c8*c9*m1
+    c11 = c0*c6
+    c12 = c5**2
+    return ca.Function(
+        "trailer_constraint_forces",
+        [state, rates, params],
+        [ca.vertcat(
+            c1*(-c10*c5 - c3*c5*c8 + c4 + c5*c7),
+            c1*(I1*c12*c2*c8 + c0*c12*m1*omega*v + c0*c2*c5*m1*v_dot - c10*c12 - c11*m - c11*m1 - c12*c7 + c2*c8*c9*m1 - c4*c5),
+        )],
+        ["state", "rates", "params"],
+        ["lambda"],
+    )
+
+
+def _trailer_kinetic_energy():
+    """Build the CasADi Function ``trailer_kinetic_energy``: Kinetic energy T on the admissible motion.
+
+    Dissertation the spec's kinetic energy with q' = S(q) nu (eq 16). Formula: (G73) in
+    generated/EQUATIONS.md. Same inputs (and units) and named quantities as
+    numpy_model.trailer_kinetic_energy; operations after CSE: 4 additions, 12 multiplications, 1
+    divisions, 1 function calls (cos 1).
+    """
+    state = ca.SX.sym("state", 6)
+    params = ca.SX.sym("params", 7)
+    phi = state[3]
+    v = state[4]
+    omega = state[5]
+    d1 = params[0]
+    m = params[1]
+    I = params[2]
+    m1 = params[5]
+    I1 = params[6]
+    c0 = (1/2)*v**2
+    c1 = I1*c0/d1**2
+    c2 = ca.cos(phi)**2
+    return ca.Function(
+        "trailer_kinetic_energy",
+        [state, params],
+        [ca.vertcat(
+            (1/2)*I*omega**2 + c0*c2*m1 + c0*m - c1*c2 + c1,
+        )],
+        ["state", "params"],
+        ["energy"],
+    )
+
+
+def _trailer_flat_to_torque_state():
+    """Build the CasADi Function ``trailer_flat_to_torque_state``: Torque-model state from the flat jet F..F^(4).
+
+    Dissertation eq 39 for the torque model (from the proved parametrisation). Formula: (G74) in
+    generated/EQUATIONS.md. Same inputs (and units) and named quantities as
+    numpy_model.trailer_flat_to_torque_state; operations after CSE: 10 additions, 33 multiplications, 5
+    divisions, 6 function calls (atan 1, atan2 1, sqrt 4).
+    """
+    flat = ca.SX.sym("flat", 5, 2)
+    params = ca.SX.sym("params", 7)
+    F1 = flat[0, 0]
+    F2 = flat[0, 1]
+    F1_d1 = flat[1, 0]
+    F2_d1 = flat[1, 1]
+    F1_d2 = flat[2, 0]
+    F2_d2 = flat[2, 1]
+    F1_d3 = flat[3, 0]
+    F2_d3 = flat[3, 1]
+    d1 = params[0]
+    c0 = F1_d1*F2_d2 - F1_d2*F2_d1
+    c1 = F1_d1**2 + F2_d1**2
+    c2 = c1**(-3/2)
+    c3 = c2*d1
+    c4 = c0**2*d1**2/c1**3 + 1
+    c5 = 1/c4
+    c6 = c3*c5
+    c7 = 1/c1
+    c8 = 3*c0*d1/c1**(5/2)
+    return ca.Function(
+        "trailer_flat_to_torque_state",
+        [flat, params],
+        [ca.vertcat(
+            F1,
+            F2,
+            ca.atan2(F2_d1, F1_d1),
+            ca.atan(c0*c3),
+            ca.sqrt(c1)*ca.sqrt(c4),
+            F1_d1*F2_d3*c6 + F1_d2*(-F2_d1*c7 + c5*(-F1_d1*c8 + F2_d2*c2*d1)) - F1_d3*F2_d1*c6 + F2_d2*(F1_d1*c7 + c5*(-F1_d2*c3 - F2_d1*c8)),
+        )],
+        ["flat", "params"],
+        ["state"],
+    )
+
+
+def _trailer_flat_to_torque():
+    """Build the CasADi Function ``trailer_flat_to_torque``: Torques from the flat jet F..F^(4).
+
+    Dissertation eq 19 on the flat parametrisation (derived, proved). Formula: (G75) in
+    generated/EQUATIONS.md. Same inputs (and units) and named quantities as
+    numpy_model.trailer_flat_to_torque; operations after CSE: 78 additions, 192 multiplications, 13
+    divisions, 6 function calls (sqrt 6).
+    """
+    flat = ca.SX.sym("flat", 5, 2)
+    params = ca.SX.sym("params", 7)
+    F1_d1 = flat[1, 0]
+    F2_d1 = flat[1, 1]
+    F1_d2 = flat[2, 0]
+    F2_d2 = flat[2, 1]
+    F1_d3 = flat[3, 0]
+    F2_d3 = flat[3, 1]
+    F1_d4 = flat[4, 0]
+    F2_d4 = flat[4, 1]
+    d1 = params[0]
+    m = params[1]
+    I = params[2]
+    b = params[3]
+    r = params[4]
+    m1 = params[5]
+    I1 = params[6]
+    c0 = d1**3
+    c1 = F1_d1*F2_d2
+    c2 = F1_d2*F2_d1
+    c3 = c1 - c2
+    c4 = c3**2
+    c5 = d1**2
+    c6 = F1_d1**2
+    c7 = F2_d1**2
+    c8 = c6 + c7
+    c9 = c8**(-3)
+    c10 = c5*c9
+    c11 = c10*c4 + 1
+    c12 = 1/c11
+    c13 = c8**(-3/2)
+    c14 = c13*d1
+    c15 = c12*c14
+    c16 = -c14
+    c17 = c8**(-5/2)
+    c18 = c17*d1
+    c19 = 3*c18
+    c20 = c19*c6
+    c21 = c19*c3
+    c22 = -F1_d1*c21 + F2_d2*c13*d1
+    c23 = c10*c3
+    c24 = c11**(-2)
+    c25 = 2*c24
+    c26 = c23*c25
+    c27 = F1_d1*c26
+    c28 = F1_d1*F2_d1
+    c29 = c19*c28
+    c30 = c12*c29
+    c31 = -F1_d2*c14 - F2_d1*c21
+    c32 = c0*c25/c8**(9/2)
+    c33 = c3*c32
+    c34 = F1_d3*c33
+    c35 = 1/c8
+    c36 = F1_d1*c35 + c12*c31
+    c37 = F2_d1*c35
+    c38 = F2_d1*c26
+    c39 = c19*c7
+    c40 = F2_d3*c15
+    c41 = F2_d3*c12
+    c42 = F1_d1*c5
+    c43 = c4/c8**4
+    c44 = 6*c43
+    c45 = c24*(-2*F2_d2*c23 + c42*c44)
+    c46 = c14*c45
+    c47 = F1_d1*F2_d3
+    c48 = F1_d3*F2_d1
+    c49 = 2/c8**2
+    c50 = c28*c49
+    c51 = 6*c18
+    c52 = c8**(-7/2)
+    c53 = 15*c3*c52*d1
+    c54 = c12*(F1_d1*F1_d2*c19 - F2_d1*F2_d2*c19 + c28*c53)
+    c55 = F1_d3*c15
+    c56 = F1_d2*c23
+    c57 = F2_d1*c5
+    c58 = c24*(c44*c57 + 2*c56)
+    c59 = c14*c58
+    c60 = I*c0*(F1_d1*F2_d4*c15 + F1_d2*(F1_d2*(c12*(-c1*c51 - c21 + 15*c3*c52*c6*d1) + c22*c45 + c50) + F1_d3*c30 + F2_d2*(c31*c45 + c35 - c49*c6 + c54) - c20*c41 + c40 + c46*c47 - c46*c48) + F1_d3*(F1_d2*(c22*c38 + c30) + F2_d2*(c12*(c16 + c39) + c31*c38) + F2_d3*c28*c33 + c12*c22 - c34*c7 - c37) - F1_d4*F2_d1*c15 + F2_d2*(F1_d2*(c22*c58 - c35 + c49*c7 + c54) + F1_d3*c12*c39 + F2_d2*(c12*(c2*c51 - c21 + c53*c7) + c31*c58 - c50) - c29*c41 + c47*c59 - c48*c59 - c55) + F2_d3*(F1_d2*(c12*(-c16 - c20) - c22*c27) + F2_d2*(-c27*c31 - c30) - F2_d3*c3*c32*c6 + c28*c34 + c36))
+    c61 = ca.sqrt(c11)
+    c62 = 1/c61
+    c63 = c3*c62
+    c64 = c17*c63
+    c65 = ca.sqrt(c8)
+    c66 = c61/c65
+    c67 = 3*c43
+    c68 = c62*c65
+    c69 = F1_d2*(F1_d1*c66 + c68*(F2_d2*c3*c5*c9 - c42*c67)) - F1_d3*c57*c64 + F2_d2*(F2_d1*c66 + c68*(-c56 - c57*c67)) + F2_d3*c42*c64
+    c70 = I1*b
+    c71 = c69*c70*d1
+    c72 = c70*c8
+    c73 = b*c0*c69
+    c74 = b*m1
+    c75 = c5*c74*c8
+    c76 = c35*c63*(F1_d1*c40 + F1_d2*(c12*c22 - c37) - F2_d1*c55 + F2_d2*c36)
+    c77 = -c12*c71 + c12*c73*m1 + c5*c70*c76 - c61*c72 + c61*c75 + c62*c72 - c62*c75 + c71 + c73*m - c74*c76*d1**4
+    c78 = (1/2)*r/(b*c0)
+    return ca.Function(
+        "trailer_flat_to_torque",
+        [flat, params],
+        [ca.vertcat(
+            c78*(c60 + c77),
+            c78*(-c60 + c77),
+        )],
+        ["flat", "params"],
+        ["torque"],
+    )
+
+
 _BUILDERS = {
     "trailer_dynamics": _trailer_dynamics,
     "trailer_flat_to_state": _trailer_flat_to_state,
@@ -338,6 +678,12 @@ _BUILDERS = {
     "trailer_plant_input": _trailer_plant_input,
     "trailer_flat_to_tracking_state": _trailer_flat_to_tracking_state,
     "trailer_limit_values": _trailer_limit_values,
+    "trailer_torque_dynamics": _trailer_torque_dynamics,
+    "trailer_inverse_dynamics": _trailer_inverse_dynamics,
+    "trailer_constraint_forces": _trailer_constraint_forces,
+    "trailer_kinetic_energy": _trailer_kinetic_energy,
+    "trailer_flat_to_torque_state": _trailer_flat_to_torque_state,
+    "trailer_flat_to_torque": _trailer_flat_to_torque,
 }
 
 

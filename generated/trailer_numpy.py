@@ -20,7 +20,7 @@ def _rows(rows):
     return flat.reshape(flat.shape[:-1] + (len(rows), len(rows[0])))
 
 
-__all__ = ["MODEL", "trailer_dynamics", "trailer_flat_to_state", "trailer_flat_to_input", "trailer_state_to_flat", "trailer_state_to_jet", "trailer_decouple", "trailer_tracking_dynamics", "trailer_plant_input", "trailer_flat_to_tracking_state", "trailer_limit_values"]
+__all__ = ["MODEL", "trailer_dynamics", "trailer_flat_to_state", "trailer_flat_to_input", "trailer_state_to_flat", "trailer_state_to_jet", "trailer_decouple", "trailer_tracking_dynamics", "trailer_plant_input", "trailer_flat_to_tracking_state", "trailer_limit_values", "trailer_torque_dynamics", "trailer_inverse_dynamics", "trailer_constraint_forces", "trailer_kinetic_energy", "trailer_flat_to_torque_state", "trailer_flat_to_torque"]
 
 MODEL = {
     "default_params": {
@@ -54,7 +54,13 @@ MODEL = {
         "trailer_tracking_dynamics",
         "trailer_plant_input",
         "trailer_flat_to_tracking_state",
-        "trailer_limit_values"
+        "trailer_limit_values",
+        "trailer_torque_dynamics",
+        "trailer_inverse_dynamics",
+        "trailer_constraint_forces",
+        "trailer_kinetic_energy",
+        "trailer_flat_to_torque_state",
+        "trailer_flat_to_torque"
     ],
     "name": "trailer",
     "param_names": [
@@ -83,6 +89,57 @@ MODEL = {
         "phi"
     ],
     "title": "Differential-drive tractor towing one on-axle trailer",
+    "torque": {
+        "default_params": {
+            "I": 0.4136,
+            "I1": 0.1,
+            "b": 0.1,
+            "d1": 0.5,
+            "m": 11.0,
+            "m1": 3.0,
+            "r": 0.025
+        },
+        "flat_order": 4,
+        "param_names": [
+            "d1",
+            "m",
+            "I",
+            "b",
+            "r",
+            "m1",
+            "I1"
+        ],
+        "param_units": {
+            "I": "kg m^2",
+            "I1": "kg m^2",
+            "b": "m",
+            "d1": "m",
+            "m": "kg",
+            "m1": "kg",
+            "r": "m"
+        },
+        "proved": [
+            "energy balance d/dt T - tau . E_bar^T nu (constraint forces do no work, eq 10)",
+            "inverse dynamics f(x, tau(x, nu'))_nu - nu' (eq 19)",
+            "torque model on the flat jet d/dt x(F) - f(x(F), tau(F)) (eq 34): the kinematic residuals above and the inverse-dynamics identity under substitution"
+        ],
+        "rate_names": [
+            "v_dot",
+            "omega_dot"
+        ],
+        "state_names": [
+            "x",
+            "y",
+            "theta",
+            "phi",
+            "v",
+            "omega"
+        ],
+        "torque_names": [
+            "tau_r",
+            "tau_l"
+        ]
+    },
     "tracking_input_names": [
         "j1",
         "phi_dot"
@@ -101,6 +158,8 @@ MODEL = {
         "omega": "rad/s",
         "phi": "rad",
         "phi_dot": "rad/s",
+        "tau_l": "N m",
+        "tau_r": "N m",
         "theta": "rad",
         "v": "m/s",
         "v1": "m/s",
@@ -500,4 +559,388 @@ def trailer_limit_values(flat, params):
     d1 = params[..., 0]
     return _vec([
         abs(np.arctan(d1*(F1_d1*F2_d2 - F1_d2*F2_d1)/(F1_d1**2 + F2_d1**2)**(3/2))),
+    ])
+
+
+def trailer_torque_dynamics(state, torque, params):
+    """Torque-level model x' = f(x, tau).
+
+    Dissertation eqs 20-24 for this platform (Euler-Lagrange, eq 12, projected on S(q), eqs 14-19; derived). Formula: (G70) in generated/EQUATIONS.md.
+
+    Operations after CSE: 12 additions, 36 multiplications, 4 divisions, 4 function calls (cos 2, sin 2).
+
+    Parameters
+    ----------
+    state : array_like, shape (..., 6)
+        [x, y, theta, phi, v, omega] in m, m, rad, rad, m/s, rad/s
+    torque : array_like, shape (..., 2)
+        [tau_r, tau_l] in N m, N m
+    params : array_like, shape (..., 7)
+        [d1, m, I, b, r, m1, I1] in m, kg, kg m^2, m, m, kg, kg m^2 (kinematic, then torque-model parameters)
+
+    Returns
+    -------
+    state_dot : ndarray, shape (..., 6)
+        d/dt [x, y, theta, phi, v, omega] in m, m, rad, rad, m/s, rad/s/s
+    """
+    state = np.asarray(state, dtype=float)
+    theta = state[..., 2]
+    phi = state[..., 3]
+    v = state[..., 4]
+    omega = state[..., 5]
+    torque = np.asarray(torque, dtype=float)
+    tau_r = torque[..., 0]
+    tau_l = torque[..., 1]
+    params = np.asarray(params, dtype=float)
+    d1 = params[..., 0]
+    m = params[..., 1]
+    I = params[..., 2]
+    b = params[..., 3]
+    r = params[..., 4]
+    m1 = params[..., 5]
+    I1 = params[..., 6]
+    c0 = np.cos(phi)
+    c1 = c0*v
+    c2 = np.sin(phi)
+    c3 = 1/d1
+    c4 = c2*c3*v
+    c5 = 1/r
+    c6 = d1**2
+    c7 = c0**2
+    c8 = c6*m1
+    c9 = d1**3
+    c10 = r*v**2
+    c11 = I1*c10
+    c12 = c0**3
+    c13 = c1*c2*omega*r
+    c14 = c10*c8
+    return _vec([
+        c1*np.cos(theta),
+        c1*np.sin(theta),
+        c4,
+        -c4 + omega,
+        c3*c5*(-I1*c13*d1 + c0*c11 - c0*c14 - c11*c12 + c12*c14 + c13*c9*m1 + c9*tau_l + c9*tau_r)/(-I1*c7 + I1 + c6*m + c7*c8),
+        b*c5*(-tau_l + tau_r)/I,
+    ])
+
+
+def trailer_inverse_dynamics(state, rates, params):
+    """Torques that give the quasi-velocity rates nu'.
+
+    Dissertation eq 19 solved for tau (derived). Formula: (G71) in generated/EQUATIONS.md.
+
+    Operations after CSE: 11 additions, 37 multiplications, 1 divisions, 2 function calls (cos 1, sin 1).
+
+    Parameters
+    ----------
+    state : array_like, shape (..., 6)
+        [x, y, theta, phi, v, omega] in m, m, rad, rad, m/s, rad/s
+    rates : array_like, shape (..., 2)
+        [v_dot, omega_dot] in m/s^2, rad/s^2
+    params : array_like, shape (..., 7)
+        [d1, m, I, b, r, m1, I1] in m, kg, kg m^2, m, m, kg, kg m^2 (kinematic, then torque-model parameters)
+
+    Returns
+    -------
+    torque : ndarray, shape (..., 2)
+        [tau_r, tau_l] in N m, N m
+    """
+    state = np.asarray(state, dtype=float)
+    phi = state[..., 3]
+    v = state[..., 4]
+    omega = state[..., 5]
+    rates = np.asarray(rates, dtype=float)
+    v_dot = rates[..., 0]
+    omega_dot = rates[..., 1]
+    params = np.asarray(params, dtype=float)
+    d1 = params[..., 0]
+    m = params[..., 1]
+    I = params[..., 2]
+    b = params[..., 3]
+    r = params[..., 4]
+    m1 = params[..., 5]
+    I1 = params[..., 6]
+    c0 = d1**3
+    c1 = I*c0*omega_dot
+    c2 = b*v_dot
+    c3 = I1*d1
+    c4 = c2*c3
+    c5 = c0*c2
+    c6 = np.cos(phi)
+    c7 = c6**3
+    c8 = b*v**2
+    c9 = I1*c8
+    c10 = c6**2
+    c11 = c6*m1
+    c12 = c8*d1**2
+    c13 = b*omega*v*np.sin(phi)
+    c14 = -c0*c11*c13 - c10*c4 + c10*c5*m1 + c11*c12 - c12*c7*m1 + c13*c3*c6 + c4 + c5*m - c6*c9 + c7*c9
+    c15 = (1/2)*r/(b*c0)
+    return _vec([
+        c15*(c1 + c14),
+        c15*(-c1 + c14),
+    ])
+
+
+def trailer_constraint_forces(state, rates, params):
+    """Constraint forces lambda of eq 12 along a motion (state and nu').
+
+    Dissertation eq 12 on the admissible motion (derived). Formula: (G72) in generated/EQUATIONS.md.
+
+    The lateral force each no-slip constraint carries (compare with a friction limit).
+
+    Operations after CSE: 11 additions, 40 multiplications, 1 divisions, 2 function calls (cos 1, sin 1).
+
+    Parameters
+    ----------
+    state : array_like, shape (..., 6)
+        [x, y, theta, phi, v, omega] in m, m, rad, rad, m/s, rad/s
+    rates : array_like, shape (..., 2)
+        [v_dot, omega_dot] in m/s^2, rad/s^2
+    params : array_like, shape (..., 7)
+        [d1, m, I, b, r, m1, I1] in m, kg, kg m^2, m, m, kg, kg m^2 (kinematic, then torque-model parameters)
+
+    Returns
+    -------
+    lambda : ndarray, shape (..., 2)
+        [lambda_1..lambda_2] in N (one per constraint row)
+    """
+    state = np.asarray(state, dtype=float)
+    phi = state[..., 3]
+    v = state[..., 4]
+    omega = state[..., 5]
+    rates = np.asarray(rates, dtype=float)
+    v_dot = rates[..., 0]
+    params = np.asarray(params, dtype=float)
+    d1 = params[..., 0]
+    m = params[..., 1]
+    m1 = params[..., 5]
+    I1 = params[..., 6]
+    c0 = d1**3
+    c1 = 1/c0
+    c2 = np.sin(phi)
+    c3 = I1*c2
+    c4 = c3*d1*v_dot
+    c5 = np.cos(phi)
+    c6 = omega*v
+    c7 = I1*c6*d1
+    c8 = v**2
+    c9 = d1**2
+    c10 = c2*c8*c9*m1
+    c11 = c0*c6
+    c12 = c5**2
+    return _vec([
+        c1*(-c10*c5 - c3*c5*c8 + c4 + c5*c7),
+        c1*(I1*c12*c2*c8 + c0*c12*m1*omega*v + c0*c2*c5*m1*v_dot - c10*c12 - c11*m - c11*m1 - c12*c7 + c2*c8*c9*m1 - c4*c5),
+    ])
+
+
+def trailer_kinetic_energy(state, params):
+    """Kinetic energy T on the admissible motion.
+
+    Dissertation the spec's kinetic energy with q' = S(q) nu (eq 16). Formula: (G73) in generated/EQUATIONS.md.
+
+    Operations after CSE: 4 additions, 12 multiplications, 1 divisions, 1 function calls (cos 1).
+
+    Parameters
+    ----------
+    state : array_like, shape (..., 6)
+        [x, y, theta, phi, v, omega] in m, m, rad, rad, m/s, rad/s
+    params : array_like, shape (..., 7)
+        [d1, m, I, b, r, m1, I1] in m, kg, kg m^2, m, m, kg, kg m^2 (kinematic, then torque-model parameters)
+
+    Returns
+    -------
+    energy : ndarray, shape (..., 1)
+        [T] in J
+    """
+    state = np.asarray(state, dtype=float)
+    phi = state[..., 3]
+    v = state[..., 4]
+    omega = state[..., 5]
+    params = np.asarray(params, dtype=float)
+    d1 = params[..., 0]
+    m = params[..., 1]
+    I = params[..., 2]
+    m1 = params[..., 5]
+    I1 = params[..., 6]
+    c0 = (1/2)*v**2
+    c1 = I1*c0/d1**2
+    c2 = np.cos(phi)**2
+    return _vec([
+        (1/2)*I*omega**2 + c0*c2*m1 + c0*m - c1*c2 + c1,
+    ])
+
+
+def trailer_flat_to_torque_state(flat, params):
+    """Torque-model state from the flat jet F..F^(4).
+
+    Dissertation eq 39 for the torque model (from the proved parametrisation). Formula: (G74) in generated/EQUATIONS.md.
+
+    forward branch v1 > 0, |phi| < pi/2
+
+    Operations after CSE: 10 additions, 33 multiplications, 5 divisions, 6 function calls (atan 1, atan2 1, sqrt 4).
+
+    Parameters
+    ----------
+    flat : array_like, shape (..., 5, 2)
+        rows F, F', ... (derivatives 0..4 of the flat output) in m, m/s, m/s^2, m/s^3, m/s^4
+    params : array_like, shape (..., 7)
+        [d1, m, I, b, r, m1, I1] in m, kg, kg m^2, m, m, kg, kg m^2 (kinematic, then torque-model parameters)
+
+    Returns
+    -------
+    state : ndarray, shape (..., 6)
+        [x, y, theta, phi, v, omega] in m, m, rad, rad, m/s, rad/s
+    """
+    flat = np.asarray(flat, dtype=float)
+    F1 = flat[..., 0, 0]
+    F2 = flat[..., 0, 1]
+    F1_d1 = flat[..., 1, 0]
+    F2_d1 = flat[..., 1, 1]
+    F1_d2 = flat[..., 2, 0]
+    F2_d2 = flat[..., 2, 1]
+    F1_d3 = flat[..., 3, 0]
+    F2_d3 = flat[..., 3, 1]
+    params = np.asarray(params, dtype=float)
+    d1 = params[..., 0]
+    c0 = F1_d1*F2_d2 - F1_d2*F2_d1
+    c1 = F1_d1**2 + F2_d1**2
+    c2 = c1**(-3/2)
+    c3 = c2*d1
+    c4 = c0**2*d1**2/c1**3 + 1
+    c5 = 1/c4
+    c6 = c3*c5
+    c7 = 1/c1
+    c8 = 3*c0*d1/c1**(5/2)
+    return _vec([
+        F1,
+        F2,
+        np.arctan2(F2_d1, F1_d1),
+        np.arctan(c0*c3),
+        np.sqrt(c1)*np.sqrt(c4),
+        F1_d1*F2_d3*c6 + F1_d2*(-F2_d1*c7 + c5*(-F1_d1*c8 + F2_d2*c2*d1)) - F1_d3*F2_d1*c6 + F2_d2*(F1_d1*c7 + c5*(-F1_d2*c3 - F2_d1*c8)),
+    ])
+
+
+def trailer_flat_to_torque(flat, params):
+    """Torques from the flat jet F..F^(4).
+
+    Dissertation eq 19 on the flat parametrisation (derived, proved). Formula: (G75) in generated/EQUATIONS.md.
+
+    forward branch v1 > 0, |phi| < pi/2
+
+    Operations after CSE: 78 additions, 192 multiplications, 13 divisions, 6 function calls (sqrt 6).
+
+    Parameters
+    ----------
+    flat : array_like, shape (..., 5, 2)
+        rows F, F', ... (derivatives 0..4 of the flat output) in m, m/s, m/s^2, m/s^3, m/s^4
+    params : array_like, shape (..., 7)
+        [d1, m, I, b, r, m1, I1] in m, kg, kg m^2, m, m, kg, kg m^2 (kinematic, then torque-model parameters)
+
+    Returns
+    -------
+    torque : ndarray, shape (..., 2)
+        [tau_r, tau_l] in N m, N m
+    """
+    flat = np.asarray(flat, dtype=float)
+    F1_d1 = flat[..., 1, 0]
+    F2_d1 = flat[..., 1, 1]
+    F1_d2 = flat[..., 2, 0]
+    F2_d2 = flat[..., 2, 1]
+    F1_d3 = flat[..., 3, 0]
+    F2_d3 = flat[..., 3, 1]
+    F1_d4 = flat[..., 4, 0]
+    F2_d4 = flat[..., 4, 1]
+    params = np.asarray(params, dtype=float)
+    d1 = params[..., 0]
+    m = params[..., 1]
+    I = params[..., 2]
+    b = params[..., 3]
+    r = params[..., 4]
+    m1 = params[..., 5]
+    I1 = params[..., 6]
+    c0 = d1**3
+    c1 = F1_d1*F2_d2
+    c2 = F1_d2*F2_d1
+    c3 = c1 - c2
+    c4 = c3**2
+    c5 = d1**2
+    c6 = F1_d1**2
+    c7 = F2_d1**2
+    c8 = c6 + c7
+    c9 = c8**(-3)
+    c10 = c5*c9
+    c11 = c10*c4 + 1
+    c12 = 1/c11
+    c13 = c8**(-3/2)
+    c14 = c13*d1
+    c15 = c12*c14
+    c16 = -c14
+    c17 = c8**(-5/2)
+    c18 = c17*d1
+    c19 = 3*c18
+    c20 = c19*c6
+    c21 = c19*c3
+    c22 = -F1_d1*c21 + F2_d2*c13*d1
+    c23 = c10*c3
+    c24 = c11**(-2)
+    c25 = 2*c24
+    c26 = c23*c25
+    c27 = F1_d1*c26
+    c28 = F1_d1*F2_d1
+    c29 = c19*c28
+    c30 = c12*c29
+    c31 = -F1_d2*c14 - F2_d1*c21
+    c32 = c0*c25/c8**(9/2)
+    c33 = c3*c32
+    c34 = F1_d3*c33
+    c35 = 1/c8
+    c36 = F1_d1*c35 + c12*c31
+    c37 = F2_d1*c35
+    c38 = F2_d1*c26
+    c39 = c19*c7
+    c40 = F2_d3*c15
+    c41 = F2_d3*c12
+    c42 = F1_d1*c5
+    c43 = c4/c8**4
+    c44 = 6*c43
+    c45 = c24*(-2*F2_d2*c23 + c42*c44)
+    c46 = c14*c45
+    c47 = F1_d1*F2_d3
+    c48 = F1_d3*F2_d1
+    c49 = 2/c8**2
+    c50 = c28*c49
+    c51 = 6*c18
+    c52 = c8**(-7/2)
+    c53 = 15*c3*c52*d1
+    c54 = c12*(F1_d1*F1_d2*c19 - F2_d1*F2_d2*c19 + c28*c53)
+    c55 = F1_d3*c15
+    c56 = F1_d2*c23
+    c57 = F2_d1*c5
+    c58 = c24*(c44*c57 + 2*c56)
+    c59 = c14*c58
+    c60 = I*c0*(F1_d1*F2_d4*c15 + F1_d2*(F1_d2*(c12*(-c1*c51 - c21 + 15*c3*c52*c6*d1) + c22*c45 + c50) + F1_d3*c30 + F2_d2*(c31*c45 + c35 - c49*c6 + c54) - c20*c41 + c40 + c46*c47 - c46*c48) + F1_d3*(F1_d2*(c22*c38 + c30) + F2_d2*(c12*(c16 + c39) + c31*c38) + F2_d3*c28*c33 + c12*c22 - c34*c7 - c37) - F1_d4*F2_d1*c15 + F2_d2*(F1_d2*(c22*c58 - c35 + c49*c7 + c54) + F1_d3*c12*c39 + F2_d2*(c12*(c2*c51 - c21 + c53*c7) + c31*c58 - c50) - c29*c41 + c47*c59 - c48*c59 - c55) + F2_d3*(F1_d2*(c12*(-c16 - c20) - c22*c27) + F2_d2*(-c27*c31 - c30) - F2_d3*c3*c32*c6 + c28*c34 + c36))
+    c61 = np.sqrt(c11)
+    c62 = 1/c61
+    c63 = c3*c62
+    c64 = c17*c63
+    c65 = np.sqrt(c8)
+    c66 = c61/c65
+    c67 = 3*c43
+    c68 = c62*c65
+    c69 = F1_d2*(F1_d1*c66 + c68*(F2_d2*c3*c5*c9 - c42*c67)) - F1_d3*c57*c64 + F2_d2*(F2_d1*c66 + c68*(-c56 - c57*c67)) + F2_d3*c42*c64
+    c70 = I1*b
+    c71 = c69*c70*d1
+    c72 = c70*c8
+    c73 = b*c0*c69
+    c74 = b*m1
+    c75 = c5*c74*c8
+    c76 = c35*c63*(F1_d1*c40 + F1_d2*(c12*c22 - c37) - F2_d1*c55 + F2_d2*c36)
+    c77 = -c12*c71 + c12*c73*m1 + c5*c70*c76 - c61*c72 + c61*c75 + c62*c72 - c62*c75 + c71 + c73*m - c74*c76*d1**4
+    c78 = (1/2)*r/(b*c0)
+    return _vec([
+        c78*(c60 + c77),
+        c78*(-c60 + c77),
     ])

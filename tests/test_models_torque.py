@@ -10,6 +10,7 @@ driven by the flat torques reproduces the flat output.
 
 from __future__ import annotations
 
+import dataclasses
 import math
 
 import numpy as np
@@ -32,9 +33,12 @@ def test_torque_model_metadata():
     assert diff.torque_state_names == ("x", "y", "theta", "v", "omega")
     assert diff.torque_param_names == ("m", "I", "b", "d", "r")
     assert diff.torque_default_params == {"m": 11.0, "I": 0.4136, "b": 0.1, "d": 0.04, "r": 0.025}  # Table 3
-    assert not models.get("trailer").has_torque_model
-    with pytest.raises(ValueError, match="trailer has no torque-level model"):
-        models.get("trailer").torque_dynamics(np.zeros(4), np.zeros(2))
+    trailer = models.get("trailer")
+    assert trailer.torque_state_names == ("x", "y", "theta", "phi", "v", "omega")
+    assert trailer.torque_param_names == ("d1", "m", "I", "b", "r", "m1", "I1")
+    kinematic_only = dataclasses.replace(car, torque_names=())  # a spec without kinetic energy
+    with pytest.raises(ValueError, match="car has no torque-level model"):
+        kinematic_only.torque_dynamics(np.zeros(6), np.zeros(2))
     with pytest.raises(ValueError, match="unknown 'mass'"):
         car.torque_params_array({"mass": 3.0})
 
@@ -135,7 +139,29 @@ def _poly_flat(t: float, c: np.ndarray, rows: int) -> np.ndarray:
     return out
 
 
-@pytest.mark.parametrize("name", ["car", "diffdrive"])
+def test_trailer_energy_and_straight_line_by_hand():
+    tr = models.get("trailer")
+    p = tr.torque_default_params
+    d1, m, I, b, r, m1, I1 = (p[k] for k in ("d1", "m", "I", "b", "r", "m1", "I1"))
+    v, omega, phi = 0.4, 0.3, 0.5
+    # the trailer rolls at v cos(phi) and yaws at v sin(phi) / d1 (its axle's no-slip condition)
+    T = m * v**2 / 2 + I * omega**2 / 2 + m1 * (v * math.cos(phi)) ** 2 / 2 + I1 * (v * math.sin(phi) / d1) ** 2 / 2
+    assert tr.kinetic_energy([0.1, 0.2, 0.3, phi, v, omega]) == pytest.approx(T, rel=1e-13)
+    # straight (phi = 0): the trailer's mass adds to the tractor's; at rest the yaw is the tractor's own
+    f = tr.torque_dynamics([0, 0, 0.2, 0.0, 0.0, 0.0], [0.3, 0.1])
+    assert f[4] == pytest.approx(0.4 / (r * (m + m1)), rel=1e-12)
+    assert f[5] == pytest.approx(b * 0.2 / (r * I), rel=1e-12)
+    h = 1e-6
+    x = np.column_stack([RNG.uniform(-1, 1, (20, 3)), RNG.uniform(-0.8, 0.8, 20), RNG.uniform(0.1, 1, 20),
+                         RNG.uniform(-1, 1, 20)])
+    tau = RNG.uniform(-1, 1, (20, 2))
+    fx = tr.torque_dynamics(x, tau)
+    dT = (tr.kinetic_energy(x + h * fx) - tr.kinetic_energy(x - h * fx)) / (2 * h)
+    power = (tau[:, 0] + tau[:, 1]) / r * x[:, 4] + b / r * (tau[:, 0] - tau[:, 1]) * x[:, 5]
+    np.testing.assert_allclose(dT, power, rtol=1e-6, atol=1e-8)
+
+
+@pytest.mark.parametrize("name", ["car", "diffdrive", "trailer"])
 def test_flat_torques_drive_the_torque_model_along_the_flat_output(name):
     m = models.get(name)
     K = m.torque_flat_order + 1
@@ -155,3 +181,10 @@ def test_flat_torques_drive_the_torque_model_along_the_flat_output(name):
         x = rk4_step(rate, t, x, dt)
     assert np.abs(x[:2] - _poly_flat(3.0, c, 1)[0]).max() < 1e-6
 
+
+
+def test_model_names_are_the_emitted_platforms():
+    """The runtime lists what derive emitted; derive/models/__init__.py is the one list."""
+    from derive import models as spec_models
+
+    assert models.names() == list(spec_models.NAMES)

@@ -120,6 +120,7 @@ def test_cli_and_planning_from_outside(venv: Path, tmp_path: Path) -> None:
         "assert np.allclose(state[:, 2:], 0, atol=1e-12), state  # headings met, at rest\n"
         "assert np.allclose(torque, 0, atol=1e-12), torque\n"
         "from flatsim import models\n"  # the generated car maps ship in the wheel
+        "assert models.names() == ['car', 'diffdrive', 'trailer'], models.names()  # discovered in the wheel\n"
         "car = models.get('car')\n"
         "jet = np.array([[0.0, 0.0], [0.5, 0.0], [0.0, 0.2], [0.0, 0.0]])  # rows F..F(3): curvature 0.8\n"
         "x = car.flat_to_state(jet)\n"

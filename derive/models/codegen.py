@@ -242,6 +242,8 @@ def _display(lhs: str, exprs: sp.Matrix, number: int) -> list[str]:
     named = exprs.subs(p**2 + q**2, speed**2)
     reps, reduced = sp.cse(list(named), symbols=sp.numbered_symbols("c"), order="canonical")
     short = sp.Matrix(exprs.shape[0], exprs.shape[1], reduced)
+    if max(len(line) for line in block(lhs, short, number).splitlines()) > 180:  # a long product left: expand it
+        short = short.applyfunc(lambda e: sp.expand(e) if len(tex(e)) > 170 else e)
     out = [block(lhs, short[0] if short.shape == (1, 1) else short, number), "where\n"]
     if named != exprs:
         out.append(block(tex(speed), sp.sqrt(p**2 + q**2)))
@@ -269,7 +271,7 @@ def markdown(d: Derived, specs: list[Spec], first: int) -> tuple[str, dict[str, 
         dyn = ", ".join(f"${tex(p.symbol)}$ ({p.unit}, default {p.default}: {p.doc})" for p in s.dynamic_params)
         lines += [f"Torque-level model (derive/models/lagrange.py, eqs 12-24 generalised): torques "
                   f"$[{tl(s.torques)}]^T$, state $[{tl(tm.state)}]^T$; parameters {dyn}.", "",
-                  block("T", s.kinetic_energy), block("P", s.actuator_power),
+                  block("T", s.kinetic_energy), block("P", sp.expand(s.actuator_power)),
                   block("M(q)", lagrange.mass_matrix(s)), block("E(q)", lagrange.input_matrix(s)),
                   block("\\bar{M}", tm.mass), block("\\bar{V}", tm.velocity_terms), block("\\bar{E}", tm.input_matrix)]
     numbers: dict[str, tuple[int, ...]] = {}

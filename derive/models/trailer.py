@@ -11,6 +11,14 @@ flat output off the driven body: the trailer's path has heading ``theta`` and
 ``tan(phi) = d1 * curvature``. The tracking extension uses the trailer's speed ``v1`` and
 its rate ``a1`` (the tractor's speed is then ``v1 / cos(phi)``); the tracking inputs are
 ``j1 = a1'`` and the hitch-angle rate ``phi_dot``.
+
+The torque-level model (derived by :mod:`derive.models.lagrange`): the tractor is the
+dissertation's differential drive (Table 3's mass ``m``, inertia ``I``, half track ``b``,
+wheel radius ``r``; its centre of mass on the axle, ``d = 0``, to keep the hitch at the CM)
+driven by its wheel torques ``tau_r``, ``tau_l`` (traction along its heading at each wheel,
+as eq 12); the trailer is a second rigid body, mass ``m1`` and inertia ``I1`` about its axle
+midpoint where its centre of mass is. The trailer's default mass properties are
+illustrative values (no source: set them for your platform).
 """
 
 from __future__ import annotations
@@ -18,7 +26,7 @@ from __future__ import annotations
 import sympy as sp
 
 from derive.models.spec import Limit, ModelSpec, Param, curvature, heading_speed, jet_symbols, tangential_acceleration
-from derive.symbols import d_dt, flat_jet_derivatives
+from derive.symbols import I, b, d_dt, flat_jet_derivatives, m, r, tau_l, tau_r
 
 x, y, theta, phi = sp.symbols("x y theta phi", real=True)
 x_dot, y_dot, theta_dot, phi_dot = sp.symbols("x_dot y_dot theta_dot phi_dot", real=True)
@@ -35,6 +43,14 @@ CONSTRAINTS = sp.Matrix([
     -sp.sin(_tractor_heading) * _hitch_velocity[0] + sp.cos(_tractor_heading) * _hitch_velocity[1],
 ]).jacobian(sp.Matrix(_qd))
 _forward = [sp.cos(_tractor_heading), sp.sin(_tractor_heading)]
+m1, I1 = sp.symbols("m1 I1", positive=True)
+_psi_dot = theta_dot + phi_dot  # the tractor's yaw rate
+#: König for each body: the tractor's CM at the hitch, the trailer's at its axle midpoint
+KINETIC_ENERGY = (m * (_hitch_velocity.T * _hitch_velocity)[0] / 2 + I * _psi_dot**2 / 2
+                  + m1 * (x_dot**2 + y_dot**2) / 2 + I1 * theta_dot**2 / 2)
+_speed = _forward[0] * _hitch_velocity[0] + _forward[1] * _hitch_velocity[1]
+#: the tractor's wheel tractions tau_w / r along its heading at the wheels, b either side of the hitch
+ACTUATOR_POWER = ((tau_r + tau_l) / r) * _speed + (b / r) * (tau_r - tau_l) * _psi_dot
 
 _F = jet_symbols(4)
 _theta_f, _v1_f = heading_speed(_F)
@@ -77,9 +93,22 @@ SPEC = ModelSpec(
         "a1": "m/s^2",
         "j1": "m/s^3",
         "phi_dot": "rad/s",
+        "tau_r": "N m",
+        "tau_l": "N m",
     },
     limits=(
         Limit("jackknife_max", "rad", 1.0, _phi_f, "jack-knife (hitch) angle |phi|"),
     ),
     branch="forward branch v1 > 0, |phi| < pi/2",
+    kinetic_energy=KINETIC_ENERGY,
+    actuator_power=ACTUATOR_POWER,
+    torques=(tau_r, tau_l),
+    dynamic_params=(  # the tractor: Table 3 (d = 0); the trailer: illustrative values
+        Param(m, "kg", 11.0, "tractor mass (Table 3)"),
+        Param(I, "kg m^2", 0.4136, "tractor yaw inertia about its axle midpoint (Table 3)"),
+        Param(b, "m", 0.1, "tractor half track (Table 3)"),
+        Param(r, "m", 0.025, "tractor wheel radius (Table 3)"),
+        Param(m1, "kg", 3.0, "trailer mass"),
+        Param(I1, "kg m^2", 0.1, "trailer yaw inertia about its axle midpoint"),
+    ),
 )

@@ -19,6 +19,7 @@ tracking state and inputs are the state and inputs.
 from __future__ import annotations
 
 import importlib
+import pkgutil
 from collections.abc import Mapping
 from dataclasses import dataclass, field
 from types import ModuleType
@@ -29,8 +30,18 @@ from numpy.typing import ArrayLike, NDArray
 
 __all__ = ["Model", "get", "names"]
 
-#: the platforms with generated maps (sorted); derive/models/__init__.py lists the same
-_NAMES = ("car", "diffdrive", "trailer")
+def _discover() -> tuple[str, ...]:
+    """The platforms with generated maps: every ``flatsim._generated.<name>_numpy`` (sorted).
+
+    The list is written once, in ``derive/models/__init__.py``; ``make derive`` emits one
+    module per platform, and this reads what was emitted.
+    """
+    package = importlib.import_module("flatsim._generated")
+    return tuple(sorted(info.name.removesuffix("_numpy") for info in pkgutil.iter_modules(package.__path__)
+                        if info.name.endswith("_numpy")))
+
+
+_NAMES = _discover()
 
 Params = Mapping[str, float] | ArrayLike | None
 
