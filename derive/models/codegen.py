@@ -234,9 +234,10 @@ LHS = {"state_dot": "\\dot x", "state": "x", "torque": "\\tau", "lambda": "\\lam
 def _display(lhs: str, exprs: sp.Matrix, number: int) -> list[str]:
     """One numbered display; a long one in common subexpressions ``c_k`` listed under it."""
     expr = exprs[0] if exprs.shape == (1, 1) else exprs
-    text = block(lhs, expr, number)
-    if max(len(line) for line in text.splitlines()) <= 180:
-        return [text]
+    if sp.count_ops(exprs) <= 2000:  # larger ones never fit (and printing them whole takes seconds)
+        text = block(lhs, expr, number)
+        if max(len(line) for line in text.splitlines()) <= 180:
+            return [text]
     (p, q) = F[1]
     speed = sp.Symbol("sigma_F", positive=True)
     named = exprs.subs(p**2 + q**2, speed**2)

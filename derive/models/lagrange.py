@@ -90,8 +90,8 @@ def _rate(s: sp.Symbol) -> sp.Symbol:
 
 @cache
 def null_space(spec: ModelSpec) -> sp.Matrix:
-    """``S(q)`` of eq 9 (:func:`derive.models.pipeline.null_space`), derived once per spec."""
-    return pipeline.null_space(spec)
+    """``S(q)`` of eq 9, as :func:`derive.models.pipeline.derive` derived it (once per spec)."""
+    return pipeline.derive(spec).null_space
 
 
 def constants(spec: ModelSpec) -> tuple[sp.Symbol, ...]:
