@@ -276,14 +276,28 @@ def _entries(directory: Path) -> list[Path]:
         return []
 
 
+def _mtime(path: Path) -> float | None:
+    """``path``'s modification time, or None if another process removed it meanwhile."""
+    try:
+        return os.lstat(path).st_mtime
+    except FileNotFoundError:
+        return None
+
+
 def _clean(directory: Path, keep: str) -> None:
-    """Remove orphan build directories and all but the :data:`MAX_LIBRARIES` most recent libraries."""
+    """Remove orphan build directories and all but the :data:`MAX_LIBRARIES` most recent libraries.
+
+    The cache is shared by every process on the machine: an entry another process removes
+    between the listing and its ``lstat`` is skipped.
+    """
     now = time.time()
     for d in _build_dirs(directory):
-        if now - os.lstat(d).st_mtime > ORPHAN_AGE:
+        age = _mtime(d)
+        if age is not None and now - age > ORPHAN_AGE:
             shutil.rmtree(d, ignore_errors=True)
-    libs = sorted((p for p in _entries(directory) if p.suffix == ".so" and p.name != keep),
-                  key=lambda p: os.lstat(p).st_mtime, reverse=True)
+    stamped = [(t, p) for p in _entries(directory) if p.suffix == ".so" and p.name != keep
+               if (t := _mtime(p)) is not None]
+    libs = [p for _, p in sorted(stamped, key=lambda tp: tp[0], reverse=True)]
     for lib in libs[MAX_LIBRARIES - 1:]:
         _remove(lib, lib.with_suffix(".json"))
 

@@ -322,3 +322,20 @@ def test_default_directory_follows_the_platform_convention(monkeypatch: pytest.M
 def test_library_names_are_confined(cache: Path) -> None:
     with pytest.raises(ValueError, match="library name"):
         compiled.compile_functions(functions(2.0), "../escape")
+
+
+def test_cleaning_skips_libraries_another_process_removed(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    """The cache is shared: a library deleted between the listing and its stat is skipped, and
+    the newest MAX_LIBRARIES - 1 others are kept (a race seen under parallel test workers)."""
+    n = compiled.MAX_LIBRARIES + 2
+    libs = []
+    for k in range(n):
+        lib = tmp_path / f"flatsim_kernel_{k:032x}.so"
+        lib.write_bytes(b"")
+        os.utime(lib, (1000.0 + k, 1000.0 + k))
+        libs.append(lib)
+    gone = tmp_path / f"flatsim_kernel_{'f' * 32}.so"  # listed, then removed by someone else
+    monkeypatch.setattr(compiled, "_entries", lambda d: [*libs, gone])
+    compiled._clean(tmp_path, keep="none.so")
+    kept = sorted(p.name for p in tmp_path.glob("*.so"))
+    assert kept == sorted(p.name for p in libs[n - (compiled.MAX_LIBRARIES - 1):])
