@@ -109,39 +109,14 @@ class Model:
 
         Raises ``ValueError`` naming the field for an unknown key or a wrong length.
         """
-        if params is None:
-            params = {}
-        if isinstance(params, Mapping):
-            unknown = sorted(set(params) - set(self.param_names))
-            if unknown:
-                raise ValueError(f"params: unknown {unknown[0]!r} for model {self.name}; "
-                                 f"known: {', '.join(self.param_names) or '(none)'}")
-            values = {**self.default_params, **params}
-            return np.array([float(values[k]) for k in self.param_names], dtype=float)
-        arr = np.asarray(params, dtype=float)
-        if arr.shape[-1:] != (len(self.param_names),):
-            raise ValueError(f"params: model {self.name} takes {len(self.param_names)} values "
-                             f"({', '.join(self.param_names) or 'none'}), got shape {arr.shape}")
-        return arr
+        return _params(params, self.param_names, self.default_params, f"model {self.name}")
 
     def torque_params_array(self, params: Params = None) -> NDArray[np.float64]:
         """``params`` of the torque-level maps, in ``torque_param_names`` order (kinematic, then mass
         properties); None: the defaults; a dict may omit keys. Errors name the field."""
         self._require_torque()
-        if params is None:
-            params = {}
-        if isinstance(params, Mapping):
-            unknown = sorted(set(params) - set(self.torque_param_names))
-            if unknown:
-                raise ValueError(f"params: unknown {unknown[0]!r} for the torque model of {self.name}; "
-                                 f"known: {', '.join(self.torque_param_names)}")
-            values = {**self.torque_default_params, **params}
-            return np.array([float(values[k]) for k in self.torque_param_names], dtype=float)
-        arr = np.asarray(params, dtype=float)
-        if arr.shape[-1:] != (len(self.torque_param_names),):
-            raise ValueError(f"params: the torque model of {self.name} takes {len(self.torque_param_names)} values "
-                             f"({', '.join(self.torque_param_names)}), got shape {arr.shape}")
-        return arr
+        return _params(params, self.torque_param_names, self.torque_default_params,
+                       f"the torque model of {self.name}")
 
     def _require_torque(self) -> None:
         if not self.has_torque_model:
@@ -249,6 +224,24 @@ class Model:
         module = importlib.import_module(f"flatsim._generated.{self.name}_casadi")
         functions: dict[str, Any] = module.functions()
         return functions
+
+
+def _params(params: Params, names_: tuple[str, ...], defaults: Mapping[str, float], what: str
+            ) -> NDArray[np.float64]:
+    """``params`` (None, a dict over ``names_`` that may omit keys, or an array) as an array in ``names_`` order."""
+    if params is None:
+        params = {}
+    if isinstance(params, Mapping):
+        unknown = sorted(set(params) - set(names_))
+        if unknown:
+            raise ValueError(f"params: unknown {unknown[0]!r} for {what}; known: {', '.join(names_) or '(none)'}")
+        values = {**defaults, **params}
+        return np.array([float(values[k]) for k in names_], dtype=float)
+    arr = np.asarray(params, dtype=float)
+    if arr.shape[-1:] != (len(names_),):
+        raise ValueError(f"params: {what} takes {len(names_)} values ({', '.join(names_) or 'none'}), "
+                         f"got shape {arr.shape}")
+    return arr
 
 
 def _torque_fields(meta: Mapping[str, Any] | None) -> dict[str, Any]:
