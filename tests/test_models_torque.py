@@ -188,3 +188,37 @@ def test_model_names_are_the_emitted_platforms():
     from derive import models as spec_models
 
     assert models.names() == list(spec_models.NAMES)
+
+
+def _car_spec(**changes):
+    """A fresh copy of the car's spec (its derivation is cached per spec object)."""
+    from derive.models.car import SPEC
+
+    return dataclasses.replace(SPEC, **changes)
+
+
+@pytest.mark.slow  # derives the car's reduced model again (about 10 s)
+def test_the_derivation_refuses_a_malformed_torque_spec():
+    from derive.models import lagrange
+    from derive.models.car import ACTUATOR_POWER, KINETIC_ENERGY, tau_d, tau_s, x_dot
+    from derive.models.pipeline import SpecError
+
+    with pytest.raises(SpecError, match="model car: kinetic_energy is not a quadratic form"):
+        lagrange.torque_model(_car_spec(kinetic_energy=KINETIC_ENERGY + x_dot**3))
+    with pytest.raises(SpecError, match="model car: actuator_power must be linear in the torques"):
+        lagrange.torque_model(_car_spec(actuator_power=ACTUATOR_POWER + tau_d**2))
+    with pytest.raises(SpecError, match="model car: 1 torques for 2 quasi-velocities"):
+        lagrange.torque_model(_car_spec(torques=(tau_d,), actuator_power=ACTUATOR_POWER.subs(tau_s, 0)))
+    with pytest.raises(SpecError, match="E_bar = S\\^T E is singular"):  # the steering torque does no work
+        lagrange.torque_model(_car_spec(actuator_power=ACTUATOR_POWER.subs(tau_s, 0)))
+
+
+@pytest.mark.slow  # derives the car's reduced model again (about 10 s)
+def test_the_energy_proof_catches_wrong_velocity_terms(monkeypatch):
+    """With V_bar dropped (a plausible slip in eq 18), the reduced car model creates energy."""
+    from derive.models import lagrange
+    from derive.models.pipeline import SpecError
+
+    monkeypatch.setattr(lagrange, "reduced_velocity_terms", lambda spec: lagrange.quasi(spec) * 0)
+    with pytest.raises(SpecError, match="model car: energy balance"):
+        lagrange.torque_model(_car_spec())
