@@ -6,20 +6,21 @@ Imports SymPy and ``derive`` only (never :mod:`flatsim`): ``generated/`` is a fu
 
 from __future__ import annotations
 
+import multiprocessing
 import os
 import tempfile
-from concurrent.futures import ProcessPoolExecutor
+from concurrent.futures import Future, ProcessPoolExecutor
 from pathlib import Path
 
 from derive.catalog import specs
 from derive.document import equations_markdown, numbered, numbers_by_function
 from derive.emit import HEADER, casadi_module, manifest, numpy_module
-from derive.errata.collect import errata_files
 from derive.flatness import flat_to_state
 from derive.models import specs as model_specs
 from derive.models.codegen import MODEL_MAPS, casadi_text, numpy_text
 from derive.models.codegen import catalog as model_catalog
 from derive.models.codegen import markdown as model_markdown
+from derive.models.pipeline import SpecError
 from derive.models.pipeline import derive as derive_model
 
 ROOT = Path(__file__).resolve().parent.parent
@@ -47,8 +48,20 @@ def platform_files(name: str, first: int) -> tuple[dict[str, str], str]:
     return files, section
 
 
-#: platforms derived in a worker process when ``render`` runs in parallel (the slowest one)
-OFFLOADED = ("trailer",)
+#: platforms derived and emitted in the platform worker when ``render`` runs in parallel
+OFFLOADED: tuple[str, ...] = ("trailer", "car", "diffdrive")  # the slowest first
+
+
+def derive_platforms() -> None:
+    """Derive and prove the platform specs of :data:`OFFLOADED` (the derivation is cached), so
+    that :func:`platform_files` in the same process then only emits. Nothing is returned: a
+    spec that fails raises again in :func:`platform_files`, where the caller sees it."""
+    by_name = {s.name: s for s in model_specs()}
+    for name in OFFLOADED:
+        try:
+            derive_model(by_name[name])
+        except SpecError:
+            pass
 
 
 def model_files(pool: ProcessPoolExecutor | None = None) -> dict[str, str]:
@@ -59,8 +72,9 @@ def model_files(pool: ProcessPoolExecutor | None = None) -> dict[str, str]:
     for spec in model_specs():  # each platform displays one formula per output of its maps
         firsts[spec.name] = first
         first += len(MODEL_MAPS) + bool(spec.limits)
-    futures = {name: pool.submit(platform_files, name, firsts[name]) for name in firsts
-               if pool is not None and name in OFFLOADED}
+    futures: dict[str, Future[tuple[dict[str, str], str]]] = {
+        name: pool.submit(platform_files, name, n) for name, n in firsts.items()
+        if pool is not None and name in OFFLOADED}
     catalog = specs()
     numbers = numbers_by_function()
     files = {
@@ -76,22 +90,44 @@ def model_files(pool: ProcessPoolExecutor | None = None) -> dict[str, str]:
     return files
 
 
+def errata_files() -> dict[str, str]:
+    """``ERRATA.md``, ``errata.json`` and ``printed_model.py``
+    (:func:`derive.errata.collect.errata_files`; imported here, so that the errata's modules
+    and NumPy load in the process that renders them)."""
+    from derive.errata.collect import errata_files as files
+
+    return files()
+
+
+def _fork() -> multiprocessing.context.BaseContext | None:
+    """The ``fork`` start method where the platform has it (a child inherits the parent's
+    derivation caches), else the default (the child re-derives what it needs: slower, same output)."""
+    return multiprocessing.get_context("fork") if "fork" in multiprocessing.get_all_start_methods() else None
+
+
 def render(workers: int = 2) -> dict[str, str]:
     """All generated files as ``{relative name: text}``, manifest last.
 
-    The model and the errata share the derivation up to the flatness maps, then are
-    independent; with ``workers > 1`` (and more than one CPU) the shared part is derived
-    once and the errata are rendered in a second process (forked with the derivation's
-    caches where the platform forks) while this one renders the model, which cuts the wall
-    time of ``make derive`` by a third; the slowest platform spec (:data:`OFFLOADED`) is
-    derived in a second worker. Each part is a pure function of ``derive/``, so the output is
-    the same either way.
+    With ``workers > 1`` (and more than one CPU) the work runs in three processes, laid out
+    so that the longest chain, the torque model's flatness maps then the errata, never waits:
+
+    - a platform worker, forked first (the specs of :mod:`derive.models` need nothing else
+      derived), derives and proves every platform while this process derives
+      :func:`derive.flatness.flat_to_state`, then emits each platform when this process has
+      numbered ``EQUATIONS.md``;
+    - an errata worker, forked after :func:`~derive.flatness.flat_to_state` (which the
+      errata's claims need too: derived once, inherited), renders the errata;
+    - this process renders the torque model's modules and ``EQUATIONS.md``.
+
+    Each part is a pure function of ``derive/``, so the output is the same either way.
     """
     if workers > 1 and (os.cpu_count() or 1) > 1:
-        flat_to_state()  # the shared, most expensive derivation: once, before forking
-        with ProcessPoolExecutor(max_workers=2) as pool:
-            errata = pool.submit(errata_files)
-            parts = {**model_files(pool), **errata.result()}
+        with ProcessPoolExecutor(max_workers=1, mp_context=_fork()) as platforms:
+            platforms.submit(derive_platforms)
+            flat_to_state()  # shared by the errata and the torque model's maps: once, before forking
+            with ProcessPoolExecutor(max_workers=1, mp_context=_fork()) as errata_pool:
+                errata = errata_pool.submit(errata_files)
+                parts = {**model_files(platforms), **errata.result()}
     else:
         parts = {**model_files(), **errata_files()}
     files = {"__init__.py": INIT, **parts}
