@@ -48,20 +48,22 @@ def platform_files(name: str, first: int) -> tuple[dict[str, str], str]:
     return files, section
 
 
-#: platforms derived and emitted in the platform worker when ``render`` runs in parallel
-OFFLOADED: tuple[str, ...] = ("trailer", "car", "diffdrive")  # the slowest first
+#: platforms derived (then emitted) in the platform worker when ``render`` runs in parallel: the
+#: slowest, which that worker proves while this process derives ``flat_to_state``; the others
+#: fit in this process's slack while the errata worker runs (see :func:`render`)
+OFFLOADED: tuple[str, ...] = ("trailer",)
 
 
 def derive_platforms() -> None:
     """Derive and prove the platform specs of :data:`OFFLOADED` (the derivation is cached), so
     that :func:`platform_files` in the same process then only emits. Nothing is returned: a
     spec that fails raises again in :func:`platform_files`, where the caller sees it."""
-    by_name = {s.name: s for s in model_specs()}
-    for name in OFFLOADED:
-        try:
-            derive_model(by_name[name])
-        except SpecError:
-            pass
+    for spec in model_specs():
+        if spec.name in OFFLOADED:
+            try:
+                derive_model(spec)
+            except SpecError:
+                return
 
 
 def model_files(pool: ProcessPoolExecutor | None = None) -> dict[str, str]:
@@ -108,16 +110,17 @@ def _fork() -> multiprocessing.context.BaseContext | None:
 def render(workers: int = 2) -> dict[str, str]:
     """All generated files as ``{relative name: text}``, manifest last.
 
-    With ``workers > 1`` (and more than one CPU) the work runs in three processes, laid out
-    so that the longest chain, the torque model's flatness maps then the errata, never waits:
+    With ``workers > 1`` (and more than one CPU) three processes share the work, laid out
+    around its longest chain, :func:`~derive.flatness.flat_to_state` then the errata (about
+    3 s and 6 s of CPU; the errata need ``flat_to_state`` for their claims):
 
-    - a platform worker, forked first (the specs of :mod:`derive.models` need nothing else
-      derived), derives and proves every platform while this process derives
-      :func:`derive.flatness.flat_to_state`, then emits each platform when this process has
-      numbered ``EQUATIONS.md``;
-    - an errata worker, forked after :func:`~derive.flatness.flat_to_state` (which the
-      errata's claims need too: derived once, inherited), renders the errata;
-    - this process renders the torque model's modules and ``EQUATIONS.md``.
+    - a platform worker, forked first (a platform spec needs nothing else derived), proves
+      the platforms of :data:`OFFLOADED` while this process derives ``flat_to_state``, and
+      emits them once this process has numbered ``EQUATIONS.md``;
+    - an errata worker, forked after ``flat_to_state`` (derived once, inherited with the
+      derivation's caches where the platform forks), renders the errata;
+    - meanwhile this process renders the torque model's modules, ``EQUATIONS.md`` and the
+      other platforms (about 4 s of CPU), inside the errata's time.
 
     Each part is a pure function of ``derive/``, so the output is the same either way.
     """

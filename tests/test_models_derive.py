@@ -2,7 +2,8 @@
 
 Quick (seconds): wrong specs are variants of the differential drive that fail at the first
 residual; the null spaces of the car and the trailer are held against the textbook bicycle
-and one-trailer kinematics.
+and one-trailer kinematics, the differential drive's against eq 9; the cheap exact passes of
+the proofs (Pythagoras, tan = sin / cos) against hand-made identities and non-identities.
 """
 
 from __future__ import annotations
@@ -13,7 +14,7 @@ import pytest
 import sympy as sp
 
 from derive import flatness as fl
-from derive.models import NAMES, car, diffdrive, specs, trailer
+from derive.models import NAMES, car, diffdrive, pipeline, specs, trailer
 from derive.models.pipeline import SpecError, derive, null_space, state_equation
 from derive.models.spec import curvature, heading_speed, jet_symbols
 from derive.symbols import omega, theta, v
@@ -100,3 +101,60 @@ def test_parametrisation_beyond_the_flat_order_is_refused():
     with pytest.raises(SpecError, match=r"^model diffdrive-wrong: flat parametrisation uses \['F1_d2', 'F2_d2'\] "
                                         r"beyond the flat jet rows 0..1"):
         derive(_wrong(flat_order=1))
+
+
+def test_diffdrive_null_space_is_eq_9():
+    # eq 9: q' = S(q) [v, omega] with S = [[cos theta, 0], [sin theta, 0], [0, 1]]
+    assert null_space(diffdrive.SPEC) == sp.Matrix([[sp.cos(theta), 0], [sp.sin(theta), 0], [0, 1]])
+
+
+def test_too_few_quasi_velocities_are_refused_naming_the_shape():
+    spec = _wrong(quasi=((v, (sp.cos(theta), sp.sin(theta), 0)),))
+    with pytest.raises(SpecError, match=r"^model diffdrive-wrong: .*\[A; Phi\] is 2 x 3 or singular"):
+        null_space(spec)
+
+
+def test_pythagoras_rewrites_every_power_of_a_sine_exactly():
+    a, b, y = sp.symbols("a b y", real=True)
+    s, c = sp.sin(a), sp.cos(a)
+    assert pipeline._pythagoras(s**2 * y) == (1 - c**2) * y
+    assert pipeline._pythagoras(s**3) == s * (1 - c**2)
+    assert pipeline._pythagoras(s**4 + sp.sin(b) ** 5) == (1 - c**2) ** 2 + sp.sin(b) * (1 - sp.cos(b) ** 2) ** 2
+    assert pipeline._pythagoras(y / s**3) == y / (s * (1 - c**2))
+    assert pipeline._pythagoras(s * c + s**2 / 2) == s * c + (1 - c**2) / 2  # odd first powers stay
+    assert pipeline._pythagoras(sp.tan(a) ** 2) == sp.tan(a) ** 2  # tangents only when asked
+    assert pipeline._pythagoras(sp.tan(a) ** 2, tangents=True) == (1 - c**2) / c**2
+
+
+def _no_simplify(monkeypatch):
+    def refuse(*args, **kwargs):
+        raise AssertionError("simplify reached: the cheap passes did not prove it")
+
+    monkeypatch.setattr(sp, "simplify", refuse)
+
+
+def test_zero_proves_pythagorean_residuals_without_simplify(monkeypatch):
+    # the residuals the specs' round trips leave: sin^2 + cos^2 = 1 under a root, tan = sin / cos
+    t, d = sp.symbols("t d", real=True)
+    s = sp.Symbol("s", positive=True)
+    _no_simplify(monkeypatch)
+    assert pipeline._zero(sp.sqrt(s**2 * sp.sin(t) ** 2 + s**2 * sp.cos(t) ** 2) - s)
+    assert pipeline._zero(sp.cos(d) * sp.tan(d) * (sp.sin(t) ** 2 + sp.cos(t) ** 2) - sp.sin(d))
+    # (s^2 - c^2)(s^2 + c^2 - 1)
+    assert pipeline._zero(sp.sin(t) ** 4 - sp.cos(t) ** 4 - sp.sin(t) ** 2 + sp.cos(t) ** 2)
+    assert pipeline._zero(sp.sin(t + d) - sp.sin(t) * sp.cos(d) - sp.cos(t) * sp.sin(d))
+
+
+def test_zero_refuses_what_is_not_identically_zero():
+    t = sp.Symbol("t", real=True)
+    assert not pipeline._zero(sp.sin(t) ** 2 - sp.cos(t) ** 2)  # -cos(2t)
+    assert not pipeline._zero(sp.sin(t) ** 2 + sp.cos(t) ** 2 - 2)
+    assert not pipeline._zero(sp.tan(t) * sp.cos(t) - sp.cos(t))
+
+
+def test_tidy_collects_pythagoras_in_the_emitted_form():
+    # the trailer's null space before collection: v cos(phi) cos(theta) / ((s_p^2 + c_p^2)(s_t^2 + c_t^2))
+    p, t, v_ = sp.symbols("p t v", real=True)
+    unit = (sp.sin(p) ** 2 + sp.cos(p) ** 2) * (sp.sin(t) ** 2 + sp.cos(t) ** 2)
+    assert pipeline._tidy(v_ * sp.cos(p) * sp.cos(t) / sp.expand(unit)) == v_ * sp.cos(p) * sp.cos(t)
+    assert pipeline._tidy(v_ * sp.sin(p) / sp.cos(p)) == v_ * sp.tan(p)
