@@ -40,30 +40,36 @@ def _cancel(expr: sp.Expr) -> sp.Expr:
 
 
 def _pythagoras(expr: sp.Expr, tangents: bool = False) -> sp.Expr:
-    """``sin(a)**n`` rewritten as ``sin(a)**(n mod 2) * (1 - cos(a)**2)**(n // 2)`` for every integer
-    ``|n| >= 2`` (and, with ``tangents``, ``tan(a)`` as ``sin(a) / cos(a)``): an exact identity,
-    so that a following :func:`sympy.cancel` collects ``sin^2 + cos^2 = 1`` as a polynomial
-    fact, which it cannot see while ``sin`` and ``cos`` are independent generators."""
+    """``expr`` with ``sin^2 = 1 - cos^2`` applied to every integer power of a sine.
+
+    ``sin(a)**n`` becomes ``sin(a)**(n mod 2) * (1 - cos(a)**2)**(n // 2)`` for ``n >= 2``
+    (its reciprocal for ``n <= -2``) and, with ``tangents``, ``tan(a)`` becomes
+    ``sin(a) / cos(a)``: exact identities, after which :func:`sympy.cancel` sees
+    ``sin^2 + cos^2 = 1`` as polynomial arithmetic (it treats ``sin(a)`` and ``cos(a)`` as
+    independent generators, so it cannot use the identity by itself).
+    """
     if tangents:
         expr = expr.replace(sp.tan, lambda a: sp.sin(a) / sp.cos(a))
 
-    def even_sine(e: sp.Expr) -> bool:
+    def sine_power(e: sp.Expr) -> bool:
         return bool(e.is_Pow and isinstance(e.base, sp.sin) and e.exp.is_Integer and abs(e.exp) >= 2)
 
     def rewrite(p: sp.Pow) -> sp.Expr:
-        n = int(p.exp)
-        return (p.base ** (abs(n) % 2) * (1 - sp.cos(p.base.args[0]) ** 2) ** (abs(n) // 2)) ** (1 if n > 0 else -1)
+        n = abs(int(p.exp))
+        power = p.base ** (n % 2) * (1 - sp.cos(p.base.args[0]) ** 2) ** (n // 2)
+        return power if p.exp > 0 else 1 / power
 
-    return expr.replace(even_sine, rewrite)
+    return expr.replace(sine_power, rewrite)
 
 
 def _tidy(expr: sp.Expr) -> sp.Expr:
     """The form that is emitted: :func:`_cancel`, then ``trigsimp``.
 
     ``trigsimp`` (SymPy's ``futrig``) costs in the size of its input, so it is given the
-    cancelled form after :func:`_pythagoras` (``sin^2 + cos^2`` collected, which shrinks the
-    null space's entries from ~100 operations to ~5); for every spec this gives the same
-    expression as ``trigsimp`` of the cancelled form itself, at about half the cost.
+    cancelled form after :func:`_pythagoras` (``sin^2 + cos^2`` collected, which shrinks e.g.
+    the trailer's null-space entries from ~60 operations to ~4); for every current spec this
+    gives the same expressions as ``trigsimp`` of the cancelled form itself (``generated/`` is
+    byte-identical), at a third to a half of the cost.
     """
     e = _cancel(expr)
     if not e.has(sp.sin, sp.cos, sp.tan):
