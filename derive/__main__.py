@@ -11,7 +11,7 @@ import os
 
 if __name__ == "__main__":
     # SymPy sizes its cache when it is imported (below): 1000 results by default, fewer than the
-    # derivation revisits; a run lives seconds, so unbounded (same output, ~8 % less CPU, +4 MB)
+    # derivation revisits; a run lives seconds, so unbounded (same output, ~6 % less CPU, +4 MB)
     os.environ.setdefault("SYMPY_CACHE_SIZE", "none")
 
 import argparse
@@ -38,7 +38,7 @@ def main(argv: list[str] | None = None) -> int:
             file=sys.stderr,
         )
     start = time.perf_counter()
-    # one line before the long silent step (SymPy derivation, CSE and the errata: seconds)
+    # one line before the long silent step (SymPy derivation, CSE and the errata: about 10 s)
     print(f"derive: deriving the model and the errata with SymPy {sympy.__version__} ...", file=sys.stderr, flush=True)
     files = render()
     if args.check:
