@@ -207,7 +207,7 @@ def derive(spec: ModelSpec) -> Derived:
     while True:
         nxt = d_dt(derivs[-1], jet_along, (*consts, *mu)).applyfunc(_cancel)
         gain = nxt.T.jacobian(mu)
-        if any(not _zero(g) for g in gain):
+        if any(_nonzero(g) for g in gain):  # a generic point first: a nonzero gain needs no simplify
             break
         derivs.append(nxt.subs({m_: 0 for m_ in mu}).applyfunc(_cancel))
         if len(derivs) > 4:
