@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import multiprocessing
 import os
+import sys
 import tempfile
 from concurrent.futures import Future, ProcessPoolExecutor
 from pathlib import Path
@@ -102,9 +103,10 @@ def errata_files() -> dict[str, str]:
 
 
 def _fork() -> multiprocessing.context.BaseContext | None:
-    """The ``fork`` start method where the platform has it (a child inherits the parent's
-    derivation caches), else the default (the child re-derives what it needs: slower, same output)."""
-    return multiprocessing.get_context("fork") if "fork" in multiprocessing.get_all_start_methods() else None
+    """``fork`` on Linux, whatever the default start method (Python 3.14 makes it
+    ``forkserver``): a forked worker inherits this process's derivation caches. Elsewhere the
+    default (the worker re-derives what it needs: slower, same output)."""
+    return multiprocessing.get_context("fork") if sys.platform.startswith("linux") else None
 
 
 def render(workers: int = 2) -> dict[str, str]:
