@@ -7,6 +7,13 @@ derivation produces now (a hand edit, or a derivation change not regenerated).
 
 from __future__ import annotations
 
+import os
+
+if __name__ == "__main__":
+    # SymPy sizes its cache when it is imported (below): 1000 results by default, fewer than the
+    # derivation revisits; a run lives seconds, so unbounded (same output, ~6 % less CPU, +4 MB)
+    os.environ.setdefault("SYMPY_CACHE_SIZE", "none")
+
 import argparse
 import sys
 import time
