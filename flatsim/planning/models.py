@@ -61,7 +61,6 @@ from __future__ import annotations
 
 import math
 from collections.abc import Mapping
-from dataclasses import dataclass
 from typing import Any, Protocol
 
 import numpy as np
@@ -71,6 +70,7 @@ from flatsim.angles import wrap_angle
 from flatsim.planning._common import FloatArray, falling
 from flatsim.planning.heading_aware import rest_to_rest
 from flatsim.planning.limits import LimitReport, Peak, peak_times
+from flatsim.planning.series import NoSeries, Series, const, exact, series_eval, series_limit
 from flatsim.planning.trajectory import REST_TOL, FlatTrajectory, taylor_shift
 
 
@@ -192,242 +192,6 @@ def _richardson_values(m: Model, traj: FlatTrajectory, t0: float, fn: Any) -> Fl
 # ---- exact one-sided limits at rest: the model's CasADi maps on truncated power series --------
 
 
-class _NoSeries(Exception):
-    """The map has no limit the series arithmetic gives (an operation it lacks, a fractional power)."""
-
-
-@dataclass(frozen=True)
-class _Series:
-    """``sum_i c[i] u^(val + i)``, known to ``len(c)`` terms (``c`` empty: identically zero).
-
-    ``mag[i]`` bounds the terms that formed ``c[i]`` (``|.|`` arithmetic through sums and
-    products): a sum's leading coefficient at most ``REST_TOL * mag`` is a cancellation, zero.
-    """
-
-    val: int
-    c: FloatArray
-    mag: FloatArray
-
-    @property
-    def zero(self) -> bool:
-        return not len(self.c)
-
-
-_ZERO = _Series(0, np.zeros(0), np.zeros(0))
-
-
-def _exact(val: int, c: FloatArray) -> _Series:
-    """A series whose coefficients carry no cancellation (``mag = |c|``), exact zeros stripped."""
-    return _stripped(val, c, np.abs(c))
-
-
-def _stripped(val: int, c: FloatArray, mag: FloatArray) -> _Series:
-    big = np.flatnonzero(np.abs(c) > REST_TOL * mag)
-    return _Series(val + int(big[0]), c[big[0]:], mag[big[0]:]) if len(big) else _ZERO
-
-
-def _const(value: float, terms: int) -> _Series:
-    return _exact(0, np.concatenate([[value], np.zeros(terms - 1)]))
-
-
-def _add(a: _Series, b: _Series, sign: float = 1.0) -> _Series:
-    if b.zero:
-        return a
-    if a.zero:
-        return _Series(b.val, sign * b.c, b.mag)
-    v = min(a.val, b.val)
-    n = min(a.val + len(a.c), b.val + len(b.c)) - v
-    out, mag = np.zeros(n), np.zeros(n)
-    for s, w in ((a, 1.0), (b, sign)):
-        k = s.val - v
-        if k < n:
-            out[k:] += w * s.c[:n - k]
-            mag[k:] += s.mag[:n - k]
-    return _stripped(v, out, mag)
-
-
-def _mul(a: _Series, b: _Series) -> _Series:
-    if a.zero or b.zero:
-        return _ZERO
-    n = min(len(a.c), len(b.c))
-    return _Series(a.val + b.val, np.convolve(a.c[:n], b.c[:n])[:n], np.convolve(a.mag[:n], b.mag[:n])[:n])
-
-
-def _div(a: _Series, b: _Series) -> _Series:
-    if b.zero:
-        raise _NoSeries("division by zero")
-    b = _exact(b.val, b.c)  # an exact zero leading (an angle of 0) is no pole
-    if a.zero:
-        return _ZERO
-    n = min(len(a.c), len(b.c))
-    q = np.zeros(n)
-    for k in range(n):  # b0 q_k = a_k - sum_{j=1..k} b_j q_(k-j)
-        q[k] = (a.c[k] - float(b.c[1:k + 1] @ q[k - 1::-1])) / b.c[0] if k else a.c[0] / b.c[0]
-    return _Series(a.val - b.val, q, np.abs(q))
-
-
-def _pow(a: _Series, p: float) -> _Series:
-    """``a^p``: ``k c0 w_k = sum_j ((p + 1) j - k) c_j w_(k-j)`` (the series of ``(1 + x)^p``)."""
-    if a.zero:
-        if p > 0:
-            return _ZERO
-        raise _NoSeries("a non-positive power of zero")
-    val = a.val * p
-    if val != round(val) or (a.c[0] < 0 and p != round(p)):
-        raise _NoSeries("a fractional power at rest")
-    c, n = a.c, len(a.c)
-    w = np.zeros(n)
-    w[0] = c[0] ** p
-    for k in range(1, n):
-        j = np.arange(1, k + 1)
-        w[k] = float(np.sum(((p + 1) * j - k) * c[1:k + 1] * w[k - j])) / (k * c[0])
-    return _Series(round(val), w, np.abs(w))
-
-
-def _taylor(a: _Series, n: int) -> FloatArray:
-    """Coefficients of ``u^0 .. u^(n-1)`` of a series with ``val >= 0`` known that far."""
-    out = np.zeros(n)
-    if not a.zero:
-        if a.val < 0 or a.val + len(a.c) < n:
-            raise _NoSeries("a series too short or with a pole")
-        out[a.val:] = a.c[:n - a.val]
-    return out
-
-
-def _integrated(w0: float, rate: FloatArray) -> _Series:
-    """The series with constant ``w0`` and derivative ``rate`` (Taylor coefficients)."""
-    w = np.concatenate([[w0], rate / np.arange(1, len(rate) + 1)])
-    return _Series(0, w, np.abs(w))
-
-
-def _d(c: FloatArray) -> FloatArray:
-    return c[1:] * np.arange(1, len(c))
-
-
-def _atan2(y: _Series, x: _Series) -> _Series:
-    """``atan2(y, x)`` for ``u > 0``: the angle of the leading terms, rate ``(x y' - y x') / (x^2 + y^2)``."""
-    if y.zero and x.zero:
-        raise _NoSeries("atan2(0, 0): the direction is undetermined")
-    v = min(s.val for s in (y, x) if not s.zero)
-    n = min(s.val + len(s.c) for s in (y, x) if not s.zero) - v
-    Y, X = (_taylor(_Series(s.val - v, s.c, s.mag), n) for s in (y, x))
-    w0 = math.atan2(Y[0], X[0])
-    if n < 2:
-        return _Series(0, np.array([w0]), np.array([abs(w0)]))
-    num = np.convolve(X, _d(Y))[:n - 1] - np.convolve(Y, _d(X))[:n - 1]
-    den = np.convolve(X, X)[:n - 1] + np.convolve(Y, Y)[:n - 1]
-    rate = _div(_Series(0, num, np.abs(num)), _Series(0, den, den))
-    return _integrated(w0, _taylor(rate, n - 1))
-
-
-def _atan(a: _Series) -> _Series:
-    if a.zero:
-        return _ZERO
-    if a.val < 0:  # atan(a) = sign(a) pi/2 - atan(1/a)
-        return _add(_const(math.copysign(math.pi / 2, a.c[0]), len(a.c)), _atan(_div(_const(1.0, len(a.c)), a)), -1)
-    n = a.val + len(a.c)
-    A = _taylor(a, n)
-    den = 1 + np.convolve(A, A)[:n - 1]
-    rate = _div(_Series(0, _d(A), np.abs(_d(A))), _Series(0, den, np.abs(den)))
-    return _integrated(math.atan(A[0]), _taylor(rate, n - 1))
-
-
-def _sin_cos(a: _Series) -> tuple[_Series, _Series]:
-    """``sin a, cos a`` (``val >= 0``): ``s' = c a'``, ``c' = -s a'``, coefficient by coefficient."""
-    if a.val < 0:
-        raise _NoSeries("sin/cos of an unbounded argument")
-    n = a.val + len(a.c)
-    A = _taylor(a, n)
-    dA = _d(A)
-    s, c = np.zeros(n), np.zeros(n)
-    s[0], c[0] = math.sin(A[0]), math.cos(A[0])
-    for k in range(1, n):
-        s[k] = float(dA[:k] @ c[k - 1::-1]) / k
-        c[k] = -float(dA[:k] @ s[k - 1::-1]) / k
-    return _exact(0, s), _exact(0, c)
-
-
-def _fabs(a: _Series) -> _Series:
-    lead = np.flatnonzero(a.c)
-    return a if not len(lead) or a.c[lead[0]] > 0 else _Series(a.val, -a.c, a.mag)
-
-
-def _unary(op: int, a: _Series, terms: int) -> _Series:
-    import casadi as ca
-
-    if op == ca.OP_NEG:
-        return _Series(a.val, -a.c, a.mag)
-    if op == ca.OP_TWICE:
-        return _Series(a.val, 2 * a.c, 2 * a.mag)
-    if op == ca.OP_SQ:
-        return _mul(a, a)
-    if op == ca.OP_INV:
-        return _div(_const(1.0, terms), a)
-    if op == ca.OP_SQRT:
-        return _pow(a, 0.5)
-    if op == ca.OP_FABS:
-        return _fabs(a)
-    if op == ca.OP_ATAN:
-        return _atan(a)
-    if op in (ca.OP_SIN, ca.OP_COS, ca.OP_TAN):
-        s, c = _sin_cos(a)
-        return s if op == ca.OP_SIN else c if op == ca.OP_COS else _div(s, c)
-    raise _NoSeries(f"CasADi operation {op}")
-
-
-def _binary(op: int, a: _Series, b: _Series) -> _Series:
-    import casadi as ca
-
-    if op == ca.OP_ADD:
-        return _add(a, b)
-    if op == ca.OP_SUB:
-        return _add(a, b, -1.0)
-    if op == ca.OP_MUL:
-        return _mul(a, b)
-    if op == ca.OP_DIV:
-        return _div(a, b)
-    if op == ca.OP_ATAN2:
-        return _atan2(a, b)
-    if op in (ca.OP_CONSTPOW, ca.OP_POW):
-        if b.zero:
-            return _const(1.0, max(len(a.c), 1))
-        if b.val != 0 or np.any(b.c[1:]):
-            raise _NoSeries("a power with a varying exponent")
-        return _pow(a, float(b.c[0]))
-    raise _NoSeries(f"CasADi operation {op}")
-
-
-def _series_eval(fn: Any, inputs: list[list[_Series]], terms: int) -> list[list[_Series]]:
-    """Evaluate the SX ``casadi.Function`` ``fn`` instruction by instruction on series inputs
-    (one list of series per input, in CasADi's column-major nonzero order)."""
-    import casadi as ca
-
-    if not fn.is_a("SXFunction"):
-        raise _NoSeries("not an SX function")
-    work: dict[int, _Series] = {}
-    out = [[_ZERO] * fn.nnz_out(i) for i in range(fn.n_out())]
-    for k in range(fn.n_instructions()):
-        op, args, res = fn.instruction_id(k), fn.instruction_input(k), fn.instruction_output(k)
-        if op == ca.OP_INPUT:
-            work[res[0]] = inputs[args[0]][args[1]]
-        elif op == ca.OP_OUTPUT:
-            out[res[0]][res[1]] = work[args[0]]
-        elif op == ca.OP_CONST:
-            work[res[0]] = _const(float(fn.instruction_constant(k)), terms)
-        elif len(args) == 1:
-            work[res[0]] = _unary(op, work[args[0]], terms)
-        else:
-            work[res[0]] = _binary(op, work[args[0]], work[args[1]])
-    return out
-
-
-def _limit(s: _Series) -> float:
-    """The value at ``u -> 0+``: 0 above order 0, the constant term, or an infinity of its sign."""
-    if s.zero or s.val > 0:
-        return 0.0
-    return float(s.c[0]) if s.val == 0 else math.copysign(math.inf, float(s.c[0]))
-
-
 #: each model's CasADi maps, fetched once (keyed by ``id``; the model is kept so the id stays its own)
 _CASADI: dict[int, tuple[Model, dict[str, Any]]] = {}
 
@@ -470,7 +234,7 @@ def _expansion(traj: FlatTrajectory, t0: float, side: float) -> tuple[FloatArray
     return shifted * h ** np.arange(deg + 1), h
 
 
-def _rest_jet(traj: FlatTrajectory, t0: float, order: int, side: float) -> tuple[list[_Series], int, float]:
+def _rest_jet(traj: FlatTrajectory, t0: float, order: int, side: float) -> tuple[list[Series], int, float]:
     """Rows ``F .. F^(order)`` at ``t = t0 + h u`` as series in ``u`` (column-major, as CasADi's jet
     input) for a rest at ``t0`` (``F'(t0)`` taken as 0), the number of terms kept, and ``h``."""
     coef, h = _expansion(traj, t0, side)
@@ -481,22 +245,22 @@ def _rest_jet(traj: FlatTrajectory, t0: float, order: int, side: float) -> tuple
         lead = np.flatnonzero(np.abs(coef[col, 1:]) > REST_TOL * motion)
         coef[col, 1:1 + (int(lead[0]) if len(lead) else deg)] = 0.0
     terms = max(48, 3 * (deg + 1))
-    rows: list[list[_Series]] = [[], []]
+    rows: list[list[Series]] = [[], []]
     for j in range(order + 1):
         for col in range(2):
             series = np.zeros(terms)
             if j <= deg:
                 series[:deg + 1 - j] = coef[col, j:] * np.array([falling(i, j) for i in range(j, deg + 1)]) / h**j
-            rows[col].append(_exact(0, series))
+            rows[col].append(exact(0, series))
     return rows[0] + rows[1], terms, h
 
 
 #: series about rests already evaluated: (model, trajectory, the series and h), by their ids and the rest
-_SERIES_CACHE: dict[tuple[Any, ...], tuple[Model, FlatTrajectory, list[_Series] | None, float]] = {}
+_SERIES_CACHE: dict[tuple[Any, ...], tuple[Model, FlatTrajectory, list[Series] | None, float]] = {}
 
 
 def _rest_series(m: Model, traj: FlatTrajectory, t0: float, side: float, params: Any,
-                 maps: tuple[str, ...]) -> tuple[list[_Series] | None, float]:
+                 maps: tuple[str, ...]) -> tuple[list[Series] | None, float]:
     """The outputs of the model's maps ``maps`` (concatenated) about the rest ``t0`` on the side ``side``
     as series in ``u = (t - t0) / h``, and ``h``; None where no exact form exists (module text)."""
     pvec = param_vector(m, params)
@@ -505,17 +269,17 @@ def _rest_series(m: Model, traj: FlatTrajectory, t0: float, side: float, params:
     if hit is not None and hit[0] is m and hit[1] is traj:
         return hit[2], hit[3]
     jet, terms, h = _rest_jet(traj, t0, m.flat_order, side)
-    found: list[_Series] = []
-    out: list[_Series] | None = found
+    found: list[Series] = []
+    out: list[Series] | None = found
     fns = [_casadi_map(m, which) for which in maps]
     try:
         for fn in fns:
-            inputs = [jet, [_const(float(v), terms) for v in pvec]][:fn.n_in()] if fn is not None else []
+            inputs = [jet, [const(float(v), terms) for v in pvec]][:fn.n_in()] if fn is not None else []
             if fn is None or fn.n_in() != len(inputs) or \
                     [fn.nnz_in(i) for i in range(fn.n_in())] != [len(x) for x in inputs]:
-                raise _NoSeries("no CasADi twin of the map")
-            found.extend(_series_eval(fn, inputs, terms)[0])
-    except _NoSeries:
+                raise NoSeries("no CasADi twin of the map")
+            found.extend(series_eval(fn, inputs, terms)[0])
+    except NoSeries:
         out = None
     if len(_SERIES_CACHE) >= 64:
         _SERIES_CACHE.pop(next(iter(_SERIES_CACHE)))
@@ -523,7 +287,7 @@ def _rest_series(m: Model, traj: FlatTrajectory, t0: float, side: float, params:
     return out, h
 
 
-def _series_at(series: list[_Series], u: FloatArray) -> FloatArray:
+def _series_at(series: list[Series], u: FloatArray) -> FloatArray:
     """Values ``(len(u), len(series))`` of the series at ``u >= 0`` (the limits at ``u = 0``)."""
     width = max([len(sj.c) for sj in series] + [1])
     coef = np.zeros((width, len(series)))
@@ -532,7 +296,7 @@ def _series_at(series: list[_Series], u: FloatArray) -> FloatArray:
         coef[:len(sj.c), j], vals[j] = sj.c, sj.val
     with np.errstate(divide="ignore", invalid="ignore", over="ignore"):
         out = u[:, None] ** vals * np.polynomial.polynomial.polyval(u, coef).T
-    out[u == 0] = [_limit(sj) for sj in series]
+    out[u == 0] = [series_limit(sj) for sj in series]
     return np.asarray(out, dtype=float)
 
 
