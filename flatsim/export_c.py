@@ -19,7 +19,7 @@ from __future__ import annotations
 
 import argparse
 import re
-from collections.abc import Callable, Sequence
+from collections.abc import Callable, Mapping, Sequence
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
@@ -251,6 +251,25 @@ def _tracking_text(model: str, f: ca.Function) -> str:
     return text
 
 
+def _params_text(model: str) -> list[str]:
+    """The order, units and defaults of ``params``: the model's, and its torque model's if it has one."""
+    from flatsim import models
+
+    m = models.get(model)
+
+    def listed(names: Sequence[str], units: Mapping[str, str], defaults: Mapping[str, float]) -> str:
+        return "[" + ", ".join(f"{k} ({units[k]}, default {defaults[k]:g})" for k in names) + "]"
+
+    out = [f"`params` of every map above except the torque-level ones: "
+           f"{listed(m.param_names, m.param_units, m.default_params) if m.param_names else '[] (none)'}."]
+    if m.has_torque_model:
+        out[0] += (f" The torque-level maps (`{model}_torque_dynamics`, `_inverse_dynamics`, `_constraint_forces`, "
+                   f"`_kinetic_energy`, `_flat_to_torque_state`, `_flat_to_torque`) take "
+                   f"{listed(m.torque_param_names, m.torque_param_units, m.torque_default_params)}; their "
+                   f"`state` is `[{', '.join(m.torque_state_names)}]`.")
+    return out
+
+
 def readme(model: str, functions: Sequence[ca.Function], example: str) -> str:
     """The generated ``README.md``: calling convention, argument order and sizes, work arrays."""
     lines = [
@@ -290,6 +309,7 @@ def readme(model: str, functions: Sequence[ca.Function], example: str) -> str:
         ins = "; ".join(f"`{f.name_in(i)}` {_shape(f, i)}" for i in range(f.n_in()))
         outs = "; ".join(f"`{f.name_out(i)}` {_shape(f, i, out=True)}" for i in range(f.n_out()))
         lines.append(f"| `{f.name()}` | {ins} | {outs} | {f.sz_arg()}, {f.sz_res()}, {f.sz_iw()}, {f.sz_w()} |")
+    lines += ["", *_params_text(model)]
     tracking = functions[-1]
     lines += [
         "",

@@ -163,6 +163,11 @@ def test_header_compiles_alone_and_code_needs_libm_only(exported: tuple[Path, Pa
     for name in [*model_functions("diffdrive"), "diffdrive_tracking"]:
         assert hasattr(c_lib, name) and hasattr(c_lib, f"{name}_work"), name
         assert f"`{name}`" in (out / "README.md").read_text()
+    # the parameter order of both kinds of map, as the maps take them (Table 3 for the torque model)
+    text = (out / "README.md").read_text()
+    assert "except the torque-level ones: [] (none)" in text
+    assert ("take [m (kg, default 11), I (kg m^2, default 0.4136), b (m, default 0.1), d (m, default 0.04), "
+            "r (m, default 0.025)]; their `state` is `[x, y, theta, v, omega]`") in text
 
 
 def test_ctypes_call_follows_the_documented_convention(exported: tuple[Path, Path]) -> None:
