@@ -251,27 +251,28 @@ def _tracking_text(model: str, f: ca.Function) -> str:
     return text
 
 
-def _params_text(model: str) -> list[str]:
+def _params_text(m: Any) -> list[str]:
     """The order, units and defaults of ``params``: the model's, and its torque model's if it has one."""
-    from flatsim import models
-
-    m = models.get(model)
-
     def listed(names: Sequence[str], units: Mapping[str, str], defaults: Mapping[str, float]) -> str:
-        return "[" + ", ".join(f"{k} ({units[k]}, default {defaults[k]:g})" for k in names) + "]"
+        return "[" + ", ".join(f"{k} ({units.get(k, '?')}, default {defaults[k]:g})" for k in names) + "]"
 
-    out = [f"`params` of every map above except the torque-level ones: "
-           f"{listed(m.param_names, m.param_units, m.default_params) if m.param_names else '[] (none)'}."]
-    if m.has_torque_model:
-        out[0] += (f" The torque-level maps (`{model}_torque_dynamics`, `_inverse_dynamics`, `_constraint_forces`, "
+    out = ["`params` of every map above except the torque-level ones: "
+           + (listed(m.param_names, getattr(m, "param_units", {}), m.default_params) if m.param_names
+              else "[] (none)") + "."]
+    if getattr(m, "has_torque_model", False):
+        out[0] += (f" The torque-level maps (`{m.name}_torque_dynamics`, `_inverse_dynamics`, `_constraint_forces`, "
                    f"`_kinetic_energy`, `_flat_to_torque_state`, `_flat_to_torque`) take "
                    f"{listed(m.torque_param_names, m.torque_param_units, m.torque_default_params)}; their "
                    f"`state` is `[{', '.join(m.torque_state_names)}]`.")
     return out
 
 
-def readme(model: str, functions: Sequence[ca.Function], example: str) -> str:
-    """The generated ``README.md``: calling convention, argument order and sizes, work arrays."""
+def readme(model: str | Model, functions: Sequence[ca.Function], example: str) -> str:
+    """The generated ``README.md``: calling convention, argument order and sizes, work arrays.
+
+    ``model`` is a model name or a ``Model`` (its parameter order and units are listed)."""
+    m = resolve(model)
+    model = m.name
     lines = [
         f"# `{model}`: generated C (flatsim export-c)",
         "",
@@ -309,7 +310,7 @@ def readme(model: str, functions: Sequence[ca.Function], example: str) -> str:
         ins = "; ".join(f"`{f.name_in(i)}` {_shape(f, i)}" for i in range(f.n_in()))
         outs = "; ".join(f"`{f.name_out(i)}` {_shape(f, i, out=True)}" for i in range(f.n_out()))
         lines.append(f"| `{f.name()}` | {ins} | {outs} | {f.sz_arg()}, {f.sz_res()}, {f.sz_iw()}, {f.sz_w()} |")
-    lines += ["", *_params_text(model)]
+    lines += ["", *_params_text(m)]
     tracking = functions[-1]
     lines += [
         "",
@@ -341,7 +342,7 @@ def _write(m: str | Model, stage: Path) -> list[str]:
     gen.generate(str(stage) + "/")
     example = example_source(m, functions[-1])
     (stage / "example.c").write_text(example, encoding="utf-8")
-    (stage / "README.md").write_text(readme(model, functions, example), encoding="utf-8")
+    (stage / "README.md").write_text(readme(m, functions, example), encoding="utf-8")
     return [f"{model}.c", f"{model}.h", "example.c", "README.md"]
 
 
