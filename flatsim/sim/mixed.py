@@ -79,9 +79,14 @@ def tracking_inputs(m: str | Model, state: npt.ArrayLike, ref: npt.ArrayLike, ga
         K = K.reshape(K.shape[:-1] + (2, r))
     if K.shape[-2:] != (2, r):
         raise ValueError(f"gains: expected shape (..., 2, {r}) or (..., {2 * r}), got {K.shape}")
-    jet = np.asarray(mod.state_to_jet(x, params), dtype=float)  # (..., r, 2)
-    err = R[..., :r, :] - jet
-    w = R[..., r, :] + np.einsum("...ik,...ki->...i", K, err)
+    return _decoupled(mod, x, R, K, params, epsilon, np.asarray(mod.state_to_jet(x, params), dtype=float))
+
+
+def _decoupled(mod: Model, x: FloatArray, R: FloatArray, K: FloatArray, params: Any, epsilon: float,
+               jet: FloatArray) -> FloatArray:
+    """:func:`tracking_inputs` given the robot's flat rows ``jet = Model.state_to_jet(x)`` (``(..., r, 2)``)."""
+    r = mod.relative_degree
+    w = R[..., r, :] + np.einsum("...ik,...ki->...i", K, R[..., :r, :] - jet)
     if _takes_epsilon(getattr(mod.decouple, "__func__", mod.decouple)):
         return np.asarray(mod.decouple(x, w, params, epsilon=epsilon), dtype=float)
     return np.asarray(mod.decouple(x, w, params), dtype=float)
@@ -244,21 +249,28 @@ def heading_rows(flat: FloatArray, theta: float, k: int, epsilon: float) -> Floa
     return np.array([theta, *(v.imag for v in q)])
 
 
+def _error_rows(e: list[FloatArray], gains: FloatArray, rows: int) -> list[FloatArray]:
+    """Error rows ``e^(0..rows-1)``: the given ones, then the poles' ODE ``e^(n) = -sum_k k_k e^(n-r+k)``
+    (``gains`` ``(2, r)``, ``k_0 .. k_(r-1)`` per flat coordinate)."""
+    r = gains.shape[1]
+    for n in range(len(e), rows):
+        e.append(-sum(gains[:, k] * e[n - r + k] for k in range(r)))
+    return e
+
+
 def tracked_flat_rows(mod: Model, x: FloatArray, R: FloatArray, gains: FloatArray, params: Any,
-                      rows: int) -> FloatArray:
+                      rows: int, jet: FloatArray | None = None) -> FloatArray:
     """Flat rows ``F..F^(rows-1)`` of a robot in tracking state ``x`` on reference rows ``R`` (at least ``rows``).
 
     Rows ``0..r-1`` are ``Model.state_to_jet``; above, the error ``e = F_ref - F`` of the decoupled
     loop obeys ``e^(r) = -sum_k k_k e^(k)`` (the poles' ODE), hence so does each derivative of it:
     ``e^(n) = -sum_k k_k e^(n-r+k)`` for ``n >= r``, and ``F^(n) = F_ref^(n) - e^(n)``. Row ``r`` is
     the ``w`` :func:`tracking_inputs` applies; the rows are exact where ``F^(r) = w`` is (decoupling
-    away from rest, ``|speed| >> epsilon``).
+    away from rest, ``|speed| >> epsilon``). ``jet``: rows ``0..r-1`` if already computed.
     """
     r = mod.relative_degree
-    e = list(R[:r] - np.asarray(mod.state_to_jet(x, params), dtype=float))
-    for n in range(r, rows):
-        e.append(-sum(gains[:, k] * e[n - r + k] for k in range(r)))
-    out: FloatArray = R[:rows] - np.array(e[:rows])
+    jet = np.asarray(mod.state_to_jet(x, params), dtype=float) if jet is None else jet
+    out: FloatArray = R[:rows] - np.array(_error_rows(list(R[:r] - jet), gains, rows)[:rows])
     return out
 
 
@@ -268,12 +280,8 @@ def _leader_jets(jet: FloatArray, hj: FloatArray, plan_rows: FloatArray, gains: 
     heading rows ``0..order``: its error ``e = P - F`` on the plan ``P`` obeys eqs 55-56,
     ``e'' = -rho1 e' - rho0 e`` per axis, so ``e^(n) = -rho1 e^(n-1) - rho0 e^(n-2)`` from the
     broadcast's rows 2 and 3 on; heading rows 4 and above from :func:`heading_rows`."""
-    k0 = np.array([gains["rho0_x"], gains["rho0_y"]])
-    k1 = np.array([gains["rho1_x"], gains["rho1_y"]])
-    e = list(plan_rows[:4] - jet)
-    for _ in range(4, order + 2):
-        e.append(-k1 * e[-1] - k0 * e[-2])
-    flat = plan_rows[:order + 2] - np.array(e)
+    K = np.array([[gains["rho0_x"], gains["rho1_x"]], [gains["rho0_y"], gains["rho1_y"]]])
+    flat = plan_rows[:order + 2] - np.array(_error_rows(list(plan_rows[:4] - jet), K, order + 2))
     return flat, np.concatenate([hj, heading_rows(flat, float(hj[0]), order + 1, epsilon)[4:]])
 
 
@@ -384,9 +392,10 @@ def simulate_team(plan: FlatTrajectory, followers: Sequence[Follower], *,
             if start is not None:
                 X[offsets[i]:offsets[i + 1]] = start(i, R)
             x = X[offsets[i]:offsets[i + 1]]
-            u = tracking_inputs(mod, x, R, fgains[i], fparams[i], epsilon)
+            jet_i = np.asarray(mod.state_to_jet(x, fparams[i]), dtype=float)  # once, for the law and the children
+            u = _decoupled(mod, x, R, fgains[i], fparams[i], epsilon, jet_i)
             if f.name in parents:
-                flats[f.name] = F = tracked_flat_rows(mod, x, R, fgains[i], fparams[i], need[i] + 1)
+                flats[f.name] = F = tracked_flat_rows(mod, x, R, fgains[i], fparams[i], need[i] + 1, jet_i)
                 th = x[mod.state_names.index("theta")] if "theta" in mod.state_names else \
                     math.atan2(F[1, 1], F[1, 0])  # the heading of the body carrying the flat output
                 heads[f.name] = heading_rows(F, float(th), need[i], epsilon)
