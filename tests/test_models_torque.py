@@ -49,7 +49,23 @@ def _diff_states(n: int) -> np.ndarray:
     return x
 
 
-def test_diffdrive_spec_reproduces_the_dissertations_torque_model():
+def test_diffdrive_torque_model_is_eq_23_by_hand():
+    """v' = d omega^2 + (tau_r + tau_l) / (m r), omega' = (b (tau_r - tau_l) / r - m d v omega) / (I + m d^2)."""
+    p = diff.torque_default_params
+    m, I, b, d, r = (p[k] for k in ("m", "I", "b", "d", "r"))
+    x, tau = _diff_states(20), RNG.uniform(-2, 2, (20, 2))
+    v, omega = x[:, 3], x[:, 4]
+    f = diff.torque_dynamics(x, tau)
+    np.testing.assert_allclose(f[:, 0], v * np.cos(x[:, 2]), rtol=1e-13, atol=1e-15)
+    np.testing.assert_allclose(f[:, 3], d * omega**2 + (tau[:, 0] + tau[:, 1]) / (m * r), rtol=1e-12)
+    np.testing.assert_allclose(f[:, 4], (b * (tau[:, 0] - tau[:, 1]) / r - m * d * v * omega) / (I + m * d**2),
+                               rtol=1e-12)
+
+
+def test_diffdrive_spec_maps_agree_with_flatsim_model():
+    """Wiring, not physics: both emitted copies of the same derivation (flatsim.model is generated
+    from derive/projection.py, which calls the generic derivation on this spec), and the flat
+    torques against derive/flatness.py's own torque flat map (a separate derivation)."""
     x, tau, rates = _diff_states(50), RNG.uniform(-2, 2, (50, 2)), RNG.uniform(-1, 1, (50, 2))
     np.testing.assert_allclose(diff.torque_dynamics(x, tau), dd.dynamics(x, tau), rtol=1e-13, atol=1e-13)
     np.testing.assert_allclose(diff.inverse_dynamics(x, rates), dd.inverse_dynamics(x, rates), rtol=1e-13, atol=1e-13)
